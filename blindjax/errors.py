@@ -1,0 +1,42 @@
+"""Validation helpers used at API boundaries (jitted code cannot raise)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def as_array(name: str, value, shape_tail: tuple[int, ...] | None = None) -> np.ndarray:
+    """Concrete float array with a checked trailing shape and no NaN/inf."""
+    arr = np.asarray(value, dtype=np.float64)
+    if shape_tail is not None:
+        n = len(shape_tail)
+        if arr.ndim < n or tuple(arr.shape[arr.ndim - n:]) != tuple(shape_tail):
+            raise ValueError(
+                f"{name} must have shape (..., {', '.join(map(str, shape_tail))}), got {arr.shape}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        idx = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise ValueError(f"{name} has a non-finite value {arr[idx]} at index {idx}")
+    return arr
+
+
+def is_concrete(value) -> bool:
+    """True when `value` holds concrete data (not a JAX tracer inside jit/vmap/grad)."""
+    import jax
+
+    return not isinstance(value, jax.core.Tracer)
+
+
+def check_shape_tail(name: str, value, shape_tail: tuple[int, ...]) -> None:
+    """Raise ValueError unless `value` (array or tracer) has shape (..., *shape_tail)."""
+    shape = tuple(getattr(value, "shape", np.shape(value)))
+    n = len(shape_tail)
+    if len(shape) < n or shape[len(shape) - n:] != tuple(shape_tail):
+        raise ValueError(
+            f"{name} must have shape (..., {', '.join(map(str, shape_tail))}), got {shape}")
+
+
+def check_finite(name: str, value) -> None:
+    """Raise ValueError naming the first non-finite entry of `value` when it is concrete."""
+    if is_concrete(value):
+        as_array(name, value)

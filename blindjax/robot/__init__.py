@@ -9,9 +9,10 @@ from blindjax.robot.kinematics import (
     surface_points,
     transform_points,
 )
+from blindjax.robot.ik import ik_candidates, solve_ik
 from blindjax.robot.model import Robot, ur10e
 
 __all__ = [
     "Robot", "ur10e", "link_frames", "flange_pose", "point_jacobian", "link_spheres",
-    "surface_points", "transform_points", "check_q",
+    "surface_points", "transform_points", "check_q", "ik_candidates", "solve_ik",
 ]

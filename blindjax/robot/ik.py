@@ -15,7 +15,7 @@ from blindjax.robot.model import Robot
 
 def _residual(robot, q, target_pos, target_axis):
     f = flange_pose(robot, q)
-    return jnp.concatenate([target_pos - f[:3, 3], jnp.cross(f[:3, 2], target_axis)])
+    return jnp.concatenate([target_pos - f[:3, 3], target_axis - f[:3, 2]])
 
 
 def _dls(robot, q0, target_pos, target_axis, iters, damping):
@@ -25,10 +25,10 @@ def _dls(robot, q0, target_pos, target_axis, iters, damping):
         e = _residual(robot, q, target_pos, target_axis)
         jac = point_jacobian(robot, q, 6, jnp.zeros(3))
         f = flange_pose(robot, q)
-        # d(z x a)/dq = -[a]x dz/dq and dz/dq = w x z, so the axis block is [a]x [z]x Jw.
-        a, z = target_axis, f[:3, 2]
-        skew = lambda v: jnp.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])  # noqa: E731
-        j_axis = -(skew(a) @ skew(z) @ jac[3:])
+        # The error a - z is target minus current; dz/dq = w x z = -[z]x Jw.
+        z = f[:3, 2]
+        skew_z = jnp.array([[0, -z[2], z[1]], [z[2], 0, -z[0]], [-z[1], z[0], 0]])
+        j_axis = -skew_z @ jac[3:]
         j = jnp.concatenate([jac[:3], 0.3 * j_axis])
         e = e.at[3:].multiply(0.3)
         dq = j.T @ jnp.linalg.solve(j @ j.T + damping * jnp.eye(6), e)

@@ -1,0 +1,39 @@
+"""Voxel grids, obstacle primitives, distance fields and robot swept volumes."""
+
+from blindjax.world.distance import NO_OBSTACLE, distance_field, squared_index_distance
+from blindjax.world.grid import VOXEL_SIZE, VoxelGrid, check_grid
+from blindjax.world.primitives import (
+    BOX,
+    CAPSULE,
+    CYLINDER,
+    Primitives,
+    box,
+    capsule,
+    check_primitives,
+    concat,
+    cylinder,
+    empty,
+    pad,
+    rasterize,
+    signed_distance,
+)
+from blindjax.world.swept import (
+    edge_collision,
+    lever_arms,
+    n_samples,
+    robot_voxels,
+    sphere_count,
+    sphere_voxels,
+    spheres_hit,
+    swept_count,
+    swept_margin,
+    swept_volume,
+)
+
+__all__ = [
+    "BOX", "CAPSULE", "CYLINDER", "NO_OBSTACLE", "VOXEL_SIZE", "Primitives", "VoxelGrid", "box",
+    "capsule", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
+    "edge_collision", "empty", "lever_arms", "n_samples", "pad", "rasterize", "robot_voxels",
+    "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "squared_index_distance",
+    "swept_count", "swept_margin", "swept_volume",
+]

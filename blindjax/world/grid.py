@@ -1,0 +1,104 @@
+"""Axis-aligned voxel grids: voxel (i, j, k) has centre `origin + (idx + 0.5) * voxel_size`."""
+
+from __future__ import annotations
+
+import flax.struct
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from blindjax import errors
+
+VOXEL_SIZE = 0.02
+
+
+@flax.struct.dataclass(frozen=True)
+class VoxelGrid:
+    """A voxel lattice over a box of the world.
+
+    Fields:
+      origin: (3,) world position of the grid's minimum corner (not a voxel centre).
+      voxel_size: static edge length in metres.
+      shape: static (X, Y, Z) voxel counts.
+    """
+
+    origin: jax.Array
+    voxel_size: float = flax.struct.field(pytree_node=False)
+    shape: tuple[int, int, int] = flax.struct.field(pytree_node=False)
+
+    @classmethod
+    def create(cls, origin, shape, voxel_size: float = VOXEL_SIZE) -> VoxelGrid:
+        """Validated constructor: origin (3,), shape three positive ints, voxel_size > 0."""
+        origin = errors.as_array("origin", origin, (3,))
+        if origin.shape != (3,):
+            raise ValueError(f"origin must have shape (3,), got {origin.shape}")
+        shape_t = tuple(int(s) for s in np.asarray(shape).reshape(-1))
+        if len(shape_t) != 3 or min(shape_t) < 1 or shape_t != tuple(np.asarray(shape).ravel()):
+            raise ValueError(f"shape must be three positive integers, got {shape}")
+        voxel_size = float(voxel_size)
+        if not np.isfinite(voxel_size) or voxel_size <= 0.0:
+            raise ValueError(f"voxel_size must be positive, got {voxel_size}")
+        return cls(jnp.asarray(origin, jnp.float32), voxel_size, shape_t)
+
+    @property
+    def size(self) -> int:
+        """Number of voxels X * Y * Z."""
+        return int(np.prod(self.shape))
+
+    def centers(self) -> jax.Array:
+        """(X, Y, Z, 3) world centres of all voxels."""
+        axes = [jnp.arange(n, dtype=jnp.int32) for n in self.shape]
+        idx = jnp.stack(jnp.meshgrid(*axes, indexing="ij"), axis=-1)
+        return self.index_to_world(idx)
+
+    def world_to_index(self, p) -> jax.Array:
+        """(..., 3) world points -> (..., 3) int32 index of the nearest voxel centre (unclipped)."""
+        p = jnp.asarray(p, jnp.float32)
+        return jnp.floor((p - self.origin) / self.voxel_size).astype(jnp.int32)
+
+    def index_to_world(self, idx) -> jax.Array:
+        """(..., 3) integer indices -> (..., 3) float32 voxel centres (any index, in grid or not)."""
+        idx = jnp.asarray(idx).astype(jnp.float32)
+        return self.origin + (idx + 0.5) * self.voxel_size
+
+    def contains(self, idx) -> jax.Array:
+        """(..., 3) integer indices -> (...,) bool, True inside the grid."""
+        idx = jnp.asarray(idx)
+        hi = jnp.asarray(self.shape, idx.dtype)
+        return jnp.all((idx >= 0) & (idx < hi), axis=-1)
+
+    def clip(self, idx) -> jax.Array:
+        """(..., 3) integer indices clipped into the grid (the nearest in-grid voxel)."""
+        idx = jnp.asarray(idx)
+        return jnp.clip(idx, 0, jnp.asarray(self.shape, idx.dtype) - 1)
+
+    def flat_index(self, idx) -> jax.Array:
+        """(..., 3) indices -> (...,) int32 row-major flat index; `size` (out of range) outside."""
+        idx = jnp.asarray(idx, jnp.int32)
+        _, ny, nz = self.shape
+        flat = (idx[..., 0] * ny + idx[..., 1]) * nz + idx[..., 2]
+        return jnp.where(self.contains(idx), flat, self.size)
+
+
+def check_grid(grid: VoxelGrid, other, name: str = "array", other_grid_name: str = "grid"):
+    """Raise ValueError unless `other` (a VoxelGrid or an array of shape (..., X, Y, Z)) matches.
+
+    Grids match when voxel_size and shape agree and, where both origins are concrete, origins
+    agree to 1e-6 m. An array matches when its trailing three dimensions equal `grid.shape`.
+    """
+    if isinstance(other, VoxelGrid):
+        if other.shape != grid.shape or other.voxel_size != grid.voxel_size:
+            raise ValueError(
+                f"{name} (shape {other.shape}, voxel_size {other.voxel_size}) does not match "
+                f"{other_grid_name} (shape {grid.shape}, voxel_size {grid.voxel_size})")
+        if errors.is_concrete(grid.origin) and errors.is_concrete(other.origin):
+            a, b = np.asarray(grid.origin), np.asarray(other.origin)
+            if a.shape != b.shape or not np.allclose(a, b, rtol=0.0, atol=1e-6):
+                raise ValueError(
+                    f"{name} has origin {b.tolist()} but {other_grid_name} has origin {a.tolist()}")
+        return
+    shape = tuple(np.shape(other))
+    if len(shape) < 3 or shape[-3:] != grid.shape:
+        raise ValueError(
+            f"{name} has shape {shape} but {other_grid_name} has shape {grid.shape} "
+            f"(expected (..., {', '.join(map(str, grid.shape))}))")

@@ -1,0 +1,42 @@
+# blindjax experiment config (Hydra). One job = n_scenes scenes of one domain, one planner
+# variant (planner x predictor) and one execution backend. Schemas: experiments/config.py.
+#
+#   python -m experiments.run                           # one job: pipes, CHS, no predictor
+#   python -m experiments.run domain=shelf planner=cmax # pick other group options
+#   python -m experiments.run experiment=quickstart     # preset: a small sweep (no -m needed)
+#   python -m experiments.run experiment=table1         # preset: the paper's Table I sweep
+#   python -m experiments.run -m planner=chs,cmax,wunknown domain=pipes,shelf
+defaults:
+  - base_config          # root schema: unknown keys / wrong types fail at composition
+  - domain: pipes
+  - planner: chs
+  - predictor: none
+  - backend: geometric
+  - _self_
+  # Presets come after _self_ so that they can override the top-level values below.
+  - experiment: null
+
+seed: 0            # base seed; scene i of a job comes from (seed, i): reruns repeat scenes
+n_scenes: 4        # scenes per job; small so a bare run finishes quickly (table1 uses 200)
+batch_size: 4      # scenes per batched plan-execute loop call (vmapped); raise on a GPU
+loop:
+  max_iters: 20        # paper: a trial fails after 20 plan-execute iterations
+  plan_timeout_s: 5.0  # paper: 5 s planning timeout per iteration
+# Where the trial table (trials.parquet) goes: the job's own Hydra output directory. Point it at
+# an earlier job's directory to resume that job (finished scenes are skipped).
+output_dir: ${hydra:runtime.output_dir}
+
+hydra:
+  job:
+    chdir: false       # keep the launch directory as cwd; outputs go to output_dir explicitly
+    config:
+      override_dirname:
+        exclude_keys: [experiment, output_dir]   # the preset is already in the sweep dir name
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    # e.g. multirun/2026-12-13_17-05-00/domain=pipes,planner=chs (presets put their name first).
+    # The subdir depends only on the job's overrides, not on its position in the sweep, so a
+    # sweep rerun with the same hydra.sweep.dir finds each job's earlier trials and resumes them.
+    dir: multirun/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.override_dirname}

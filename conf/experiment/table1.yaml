@@ -1,0 +1,23 @@
+# @package _global_
+# The paper's Table I: 200 random scenes per domain for every planner variant, 20 iterations
+# at most, 5 s planning timeout (those two are the defaults in config.yaml).
+#
+#   python -m experiments.run experiment=table1
+#
+# runs the sweep below (no -m needed) into multirun/table1/<time>/<overrides>/. A killed sweep
+# resumes where it stopped: rerun with hydra.sweep.dir=multirun/table1/<time>. Then
+#   python -m experiments.tables multirun/table1/<time> --out results/tables/table1 --paper
+n_scenes: 200      # paper: 200 random problem instances per domain
+batch_size: 50     # 4 batched loop calls per job; raise to 200 where memory allows
+
+hydra:
+  mode: MULTIRUN
+  sweep:
+    dir: multirun/table1/${now:%Y-%m-%d_%H-%M-%S}
+  sweeper:
+    params:
+      domain: pipes,shelf
+      planner: chs,cmax,wunknown
+      # The paper's predictor rows need trained predictors: change to none,cnn,diffusion once
+      # blindjax.occupancy provides them (the runner refuses cnn/diffusion until then).
+      predictor: none

@@ -1,0 +1,274 @@
+"""The trial table: one row per (job, scene), stored so that a killed job resumes exactly.
+
+Layout of a store directory (normally a Hydra job's output directory)::
+
+    trials.parquet                  consolidated table, rewritten after every batch
+    trials_parts/part-<first>-<last>-<hash>.parquet
+                                    one file per appended batch; the source of truth
+
+Every file is written to a temporary name in the same directory and moved into place with
+`os.replace`, so a reader sees either the old file or the complete new one, never a torn file.
+A part's name is a function of the set of scene indices it holds, so writing the same batch
+twice replaces the earlier file instead of adding a second one; reading also drops repeated
+scene indices (keeping the first part in name order). If a job dies after writing a part but
+before rewriting `trials.parquet`, the part still counts (`read` and `done_indices` use the
+parts), and the next `append` or `consolidate` brings `trials.parquet` up to date.
+
+One store holds one variant (domain, planner, predictor, backend) and has one writer. Pass
+`meta` (the job's settings, e.g. `experiments.config.resume_key(spec)`) to have the store record
+it in `store_meta.json` and refuse to resume a job whose settings changed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+SCHEMA = pa.schema([
+    ("success", pa.bool_()),
+    ("num_iters", pa.int32()),
+    ("plan_s", pa.float64()),
+    ("exec_s", pa.float64()),
+    ("pred_s", pa.float64()),
+    ("total_s", pa.float64()),
+    ("num_contacts", pa.int32()),
+    ("path_length", pa.float64()),
+    ("expansions", pa.int64()),
+    ("failure", pa.string()),
+    ("scene_seed", pa.int64()),
+    ("scene_index", pa.int64()),
+    ("domain", pa.string()),
+    ("planner", pa.string()),
+    ("predictor", pa.string()),
+    ("backend", pa.string()),
+    ("batch_wall_s", pa.float64()),
+])
+"""Columns of the trial table. Times are seconds, cumulative over the trial's iterations."""
+
+FAILURES = ("max_iters", "plan_timeout", "no_path", "error")
+"""Values of `failure` for a failed trial ('' for a success)."""
+
+VARIANT_COLUMNS = ("domain", "planner", "predictor", "backend")
+TRIALS_FILE = "trials.parquet"
+PARTS_DIR = "trials_parts"
+META_FILE = "store_meta.json"
+_TMP_MARK = ".tmp-"
+
+_INT_RANGE = {pa.int32(): (-(2**31), 2**31 - 1), pa.int64(): (-(2**63), 2**63 - 1)}
+_NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s", "exec_s",
+                "pred_s", "total_s", "path_length", "batch_wall_s"}
+
+
+def _check_value(row: int, name: str, typ: pa.DataType, value: Any) -> Any:
+    """Return `value` as a plain Python value of column `name`, or raise ValueError."""
+    def bad(need: str):
+        return ValueError(f"trial row {row}: column {name!r} must be {need}, "
+                          f"got {value!r} ({type(value).__name__})")
+
+    if typ == pa.bool_():
+        if not isinstance(value, (bool, np.bool_)):
+            raise bad("a bool")
+        return bool(value)
+    if pa.types.is_integer(typ):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+            raise bad("an integer")
+        lo, hi = _INT_RANGE[typ]
+        if not lo <= int(value) <= hi:
+            raise bad(f"an integer that fits {typ}")
+        out = int(value)
+    elif pa.types.is_floating(typ):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer,
+                                                                           np.floating)):
+            raise bad("a number")
+        out = float(value)
+        if not math.isfinite(out):
+            raise bad("finite")
+    else:
+        if not isinstance(value, str):
+            raise bad("a string")
+        return value
+    if name in _NONNEGATIVE and out < 0:
+        raise bad(">= 0")
+    return out
+
+
+def validate_rows(rows: Iterable[Mapping[str, Any]] | pa.Table) -> pa.Table:
+    """Rows (mappings, or a pyarrow Table) -> a Table with exactly `SCHEMA`.
+
+    Raises ValueError naming the column (and row) for a missing or unknown column, a value of
+    the wrong type or out of range, an inconsistent success/failure pair, or a scene index that
+    appears twice.
+    """
+    if isinstance(rows, pa.Table):
+        rows = rows.to_pylist()
+    names = SCHEMA.names
+    columns: dict[str, list] = {n: [] for n in names}
+    for i, row in enumerate(rows):
+        if not isinstance(row, Mapping):
+            raise TypeError(f"trial row {i} must be a mapping of column -> value, "
+                             f"got {type(row).__name__}")
+        missing = [n for n in names if n not in row]
+        if missing:
+            raise ValueError(f"trial row {i}: missing column {missing[0]!r}")
+        unknown = sorted(set(row) - set(names))
+        if unknown:
+            raise ValueError(f"trial row {i}: unknown column {unknown[0]!r}")
+        for f in SCHEMA:
+            columns[f.name].append(_check_value(i, f.name, f.type, row[f.name]))
+        success, failure = columns["success"][-1], columns["failure"][-1]
+        if success and failure != "":
+            raise ValueError(f"trial row {i}: column 'failure' must be '' for a success, "
+                             f"got {failure!r}")
+        if not success and failure not in FAILURES:
+            raise ValueError(f"trial row {i}: column 'failure' must be one of {FAILURES} "
+                             f"for a failed trial, got {failure!r}")
+    seen: set[int] = set()
+    for idx in columns["scene_index"]:
+        if idx in seen:
+            raise ValueError(f"column 'scene_index' repeats {idx} within one batch")
+        seen.add(idx)
+    return pa.table(columns, schema=SCHEMA)
+
+
+def _write_atomic(table: pa.Table, path: Path) -> None:
+    tmp = path.with_name(f"{path.name}{_TMP_MARK}{os.getpid()}")
+    try:
+        pq.write_table(table, tmp)
+        with open(tmp, "rb") as f:
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+def _part_name(indices: list[int]) -> str:
+    digest = hashlib.sha1(",".join(map(str, sorted(indices))).encode()).hexdigest()[:8]
+    return f"part-{min(indices):06d}-{max(indices):06d}-{digest}.parquet"
+
+
+def _dedupe(table: pa.Table) -> pa.Table:
+    """Keep the first row of each scene_index, then sort by scene_index."""
+    idx = table.column("scene_index").to_numpy()
+    _, first = np.unique(idx, return_index=True)  # unique values come back sorted
+    return table.take(pa.array(first))
+
+
+def _first_difference(before: Any, after: Any, key: str = "") -> str:
+    if isinstance(before, dict) and isinstance(after, dict):
+        for k in sorted(set(before) | set(after)):
+            sub = f"{key}.{k}" if key else k
+            if k not in before or k not in after or before[k] != after[k]:
+                if k in before and k in after:
+                    return _first_difference(before[k], after[k], sub)
+                return f"{sub}: {before.get(k, '<absent>')!r} -> {after.get(k, '<absent>')!r}"
+    return f"{key}: {before!r} -> {after!r}"
+
+
+class TrialStore:
+    """Append-only, resumable trial table of one job in directory `root`."""
+
+    def __init__(self, root: str | os.PathLike, meta: Mapping[str, Any] | None = None):
+        self.root = Path(root)
+        self.parts_dir = self.root / PARTS_DIR
+        self.trials_path = self.root / TRIALS_FILE
+        self._remove_stray_tmp()
+        if meta is not None:
+            self._check_meta(meta)
+
+    def _check_meta(self, meta: Mapping[str, Any]) -> None:
+        """Record `meta` on first use; afterwards raise ValueError naming a changed setting."""
+        meta = json.loads(json.dumps(meta, sort_keys=True))  # the JSON view of it
+        path = self.root / META_FILE
+        if path.exists():
+            before = json.loads(path.read_text())
+            if before != meta:
+                changed = _first_difference(before, meta)
+                raise ValueError(f"{self.root} holds trials of other settings ({changed}); "
+                                 "resume with the same settings or use a new directory")
+            return
+        self.root.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f"{path.name}{_TMP_MARK}{os.getpid()}")
+        tmp.write_text(json.dumps(meta, indent=2, sort_keys=True) + "\n")
+        os.replace(tmp, path)
+
+    def _remove_stray_tmp(self) -> None:
+        """Delete temporary files left by a writer that was killed (one writer per store)."""
+        patterns = [self.root / f"{TRIALS_FILE}{_TMP_MARK}*",
+                    self.root / f"{META_FILE}{_TMP_MARK}*",
+                    self.parts_dir / f"part-*.parquet{_TMP_MARK}*"]
+        for pattern in patterns:
+            if pattern.parent.is_dir():
+                for p in pattern.parent.glob(pattern.name):
+                    p.unlink(missing_ok=True)
+
+    def _part_paths(self) -> list[Path]:
+        if not self.parts_dir.is_dir():
+            return []
+        return sorted(self.parts_dir.glob("part-*.parquet"))
+
+    def read(self) -> pa.Table:
+        """All trials, one row per scene_index, sorted by scene_index."""
+        parts = self._part_paths()
+        if parts:
+            table = pa.concat_tables([pq.read_table(p, schema=SCHEMA) for p in parts])
+        elif self.trials_path.exists():  # e.g. a copied results directory without its parts
+            table = pq.read_table(self.trials_path, schema=SCHEMA)
+        else:
+            return SCHEMA.empty_table()
+        return _dedupe(table)
+
+    def done_indices(self) -> set[int]:
+        """Scene indices that already have a trial (skip them when resuming)."""
+        return set(self.read().column("scene_index").to_pylist())
+
+    def variant(self) -> dict[str, str] | None:
+        """The store's (domain, planner, predictor, backend), or None while it is empty."""
+        table = self.read()
+        if table.num_rows == 0:
+            return None
+        return {c: table.column(c)[0].as_py() for c in VARIANT_COLUMNS}
+
+    def append(self, rows: Iterable[Mapping[str, Any]] | pa.Table) -> int:
+        """Validate one batch of trials, write it as a new part, rewrite trials.parquet.
+
+        Returns the number of rows written. Raises ValueError (naming the column) for rows that
+        violate `SCHEMA`, for a scene index that is already stored, and for rows of another
+        variant than the trials already in the store.
+        """
+        batch = validate_rows(rows)
+        if batch.num_rows == 0:
+            return 0
+        existing = self.read()
+        stored = set(existing.column("scene_index").to_pylist())
+        indices = batch.column("scene_index").to_pylist()
+        again = sorted(stored.intersection(indices))
+        if again:
+            raise ValueError(f"column 'scene_index': scene {again[0]} is already stored in "
+                             f"{self.root}; skip done_indices() when resuming")
+        reference = existing if existing.num_rows else batch
+        for c in VARIANT_COLUMNS:
+            values = set(batch.column(c).to_pylist()) | {reference.column(c)[0].as_py()}
+            if len(values) > 1:
+                raise ValueError(f"column {c!r}: one store holds one variant, got "
+                                 f"{sorted(values)} for {self.root}")
+        self.parts_dir.mkdir(parents=True, exist_ok=True)
+        _write_atomic(batch, self.parts_dir / _part_name(indices))
+        self.consolidate()
+        return batch.num_rows
+
+    def consolidate(self) -> pa.Table:
+        """Rewrite trials.parquet from the parts (atomically) and return the table."""
+        table = self.read()
+        if self._part_paths():
+            _write_atomic(table, self.trials_path)
+        return table

@@ -1,0 +1,321 @@
+"""Table I of the paper from trial tables: markdown, LaTeX (booktabs) and a figure.
+
+    python -m experiments.tables DIR... [--out results/tables/table1] [--paper] [--backend NAME]
+
+Each DIR is searched recursively for job directories (those holding `trials.parquet` or the
+store's part files, see `experiments.store`); a sweep directory therefore brings all its jobs.
+Trials are grouped by (planner, predictor, domain) and shown in the paper's row order (CHS,
+CHS + CNN, CHS + Diffusion, CMAX, ..., Ŵ + Diffusion) with a Pipes and a Shelf block of
+Succ. Rate, Num Iter., Plan/Exec/Pred/Total (s) and n. `--paper` puts the paper's value in
+parentheses beside each of ours (and lists all nine rows). Writes `<out>.md`, `<out>.tex` and
+`<out>.png`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from experiments.store import PARTS_DIR, TRIALS_FILE, TrialStore
+
+DOMAINS = ("pipes", "shelf")
+DOMAIN_TITLES = {"pipes": "Pipes (Valve Manipulation)", "shelf": "Shelf (Object Retrieval)"}
+PLANNERS = ("chs", "cmax", "wunknown")
+PREDICTORS = ("none", "cnn", "diffusion")
+ROWS = tuple((p, q) for p in PLANNERS for q in PREDICTORS)
+"""(planner, predictor) in the paper's row order."""
+
+METRICS = ("succ", "iters", "plan", "exec", "pred", "total")
+METRIC_TITLES = ("Succ. Rate", "Num Iter.", "Plan (s)", "Exec (s)", "Pred (s)", "Total (s)")
+_COLUMN_OF = {"succ": "success", "iters": "num_iters", "plan": "plan_s", "exec": "exec_s",
+              "pred": "pred_s", "total": "total_s"}
+
+# Paper Table I (simulation, 200 scenes per domain): succ, iters, plan, exec, pred, total.
+PAPER_N = 200
+PAPER = {
+    ("chs", "none"): {"pipes": (0.83, 11.15, 0.48, 346.66, 0, 347.14),
+                      "shelf": (0.52, 10.69, 12.55, 309.47, 0, 322.02)},
+    ("chs", "cnn"): {"pipes": (1.00, 5.76, 2.41, 195.97, 1.84, 200.22),
+                     "shelf": (0.94, 4.20, 11.22, 135.56, 1.55, 148.34)},
+    ("chs", "diffusion"): {"pipes": (0.97, 4.95, 1.52, 191.94, 97.64, 291.10),
+                           "shelf": (0.91, 4.15, 13.39, 141.98, 80.1, 240.53)},
+    ("cmax", "none"): {"pipes": (0.57, 13.14, 16.03, 408.29, 0, 424.31),
+                       "shelf": (0.33, 13.88, 12.38, 380.32, 0, 392.69)},
+    ("cmax", "cnn"): {"pipes": (0.86, 6.14, 11.48, 237.82, 1.96, 251.26),
+                      "shelf": (0.73, 4.11, 9.91, 141.47, 1.56, 152.95)},
+    ("cmax", "diffusion"): {"pipes": (0.78, 5.93, 11.63, 184.34, 116.96, 312.94),
+                            "shelf": (0.66, 5.67, 15.5, 180.9, 100.93, 303.66)},
+    ("wunknown", "none"): {"pipes": (0.59, 10.95, 0.13, 333.57, 0, 333.70),
+                           "shelf": (0.47, 12.83, 18.54, 346.62, 0, 365.16)},
+    ("wunknown", "cnn"): {"pipes": (0.82, 5.86, 1.51, 192.02, 1.87, 195.41),
+                          "shelf": (0.89, 5.08, 14.20, 168.53, 1.42, 184.15)},
+    ("wunknown", "diffusion"): {"pipes": (0.79, 5.04, 1.46, 187.82, 99.30, 288.59),
+                                "shelf": (0.81, 4.81, 16.32, 159.97, 89.34, 271.25)},
+}
+
+CAPTION = (
+    "Comparison of planners in simulation (blindjax reproduction of Table I). Each cell is the "
+    "mean over all n trials of that planner, predictor and domain; failed trials are included "
+    "in every column: they count 0 in Succ. Rate, and Num Iter. and the times include the "
+    "iterations and seconds they used before failing. Times are cumulative seconds per trial. "
+    "Plan (s) and Pred (s) come from batched runs: the wall time of each batched planning or "
+    "prediction step is divided equally among the scenes still active in it. Exec (s) is the "
+    "execution time reported by the backend; Total (s) is the trial's recorded total time."
+)
+PAPER_NOTE = "Values in parentheses are the paper's (200 scenes per domain)."
+
+_PLANNER_LABEL = {"chs": "CHS", "cmax": "CMAX", "wunknown": "Ŵ"}
+_PREDICTOR_LABEL = {"cnn": " + CNN", "diffusion": " + Diffusion"}
+
+
+def label(planner: str, predictor: str) -> str:
+    """Row label as in the paper: 'CHS', 'CHS + CNN', 'Ŵ (no pred)', 'Ŵ + Diffusion'."""
+    base = _PLANNER_LABEL.get(planner, planner)
+    if predictor == "none":
+        return base + (" (no pred)" if planner == "wunknown" else "")
+    return base + _PREDICTOR_LABEL.get(predictor, f" + {predictor}")
+
+
+def _latex_label(planner: str, predictor: str) -> str:
+    return label(planner, predictor).replace("Ŵ", r"$\hat{W}_{\text{unknown}}$")
+
+
+@dataclass(frozen=True)
+class Cell:
+    """Means over the n trials of one (planner, predictor, domain)."""
+
+    n: int
+    succ: float
+    iters: float
+    plan: float
+    exec: float
+    pred: float
+    total: float
+
+
+# --------------------------------------------------------------------------------------------
+# Reading
+
+
+def find_job_dirs(paths) -> list[Path]:
+    """Job directories under `paths` (each holds trials.parquet and/or the store's parts)."""
+    found: set[Path] = set()
+    for path in map(Path, paths):
+        if not path.is_dir():
+            raise FileNotFoundError(f"not a directory: {path}")
+        for name in (TRIALS_FILE, PARTS_DIR):  # rglob includes `path` itself
+            found.update(p.parent.resolve() for p in path.rglob(name))
+    return sorted(found)
+
+
+def load_trials(paths) -> pa.Table:
+    """All trials of the job directories under `paths`, with a `source` column (the job dir).
+
+    Raises ValueError if one scene (same variant, scene_seed and scene_index) is in two job
+    directories: pooling them would count it twice.
+    """
+    tables = []
+    for job in find_job_dirs(paths):
+        t = TrialStore(job).read()
+        if t.num_rows:
+            tables.append(t.append_column("source", pa.array([str(job)] * t.num_rows)))
+    if not tables:
+        raise ValueError(f"no trials found under {', '.join(map(str, paths))}")
+    table = pa.concat_tables(tables)
+    key = ("domain", "planner", "predictor", "backend", "scene_seed", "scene_index")
+    first_source: dict[tuple, str] = {}
+    for row in table.select(list(key) + ["source"]).to_pylist():
+        k = tuple(row[c] for c in key)
+        if k in first_source:
+            raise ValueError(f"scene {dict(zip(key, k))} is in both {first_source[k]} and "
+                             f"{row['source']}; pass only one of these job directories")
+        first_source[k] = row["source"]
+    return table
+
+
+# --------------------------------------------------------------------------------------------
+# Summary
+
+
+def summarize(table: pa.Table, backend: str | None = None) -> dict[tuple[str, str, str], Cell]:
+    """{(planner, predictor, domain): Cell} of means over all trials (failures included)."""
+    backends = sorted(set(table.column("backend").to_pylist()))
+    if backend is not None:
+        if backend not in backends:
+            raise ValueError(f"no trials with backend {backend!r} (have {backends})")
+        mask = np.array(table.column("backend").to_pylist()) == backend
+        table = table.filter(pa.array(mask))
+    elif len(backends) > 1:
+        raise ValueError(f"trials of several backends {backends}: choose one with --backend")
+    cols = {c: np.asarray(table.column(c).to_pylist()) for c in
+            ("planner", "predictor", "domain", *_COLUMN_OF.values())}
+    cells = {}
+    for key in sorted(set(zip(cols["planner"], cols["predictor"], cols["domain"]))):
+        sel = ((cols["planner"] == key[0]) & (cols["predictor"] == key[1])
+               & (cols["domain"] == key[2]))
+        means = {m: float(np.mean(cols[c][sel].astype(np.float64))) for m, c in _COLUMN_OF.items()}
+        cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), **means)
+    return cells
+
+
+def _rows(cells, paper: bool) -> list[tuple[str, str]]:
+    present = {(p, q) for p, q, _ in cells}
+    rows = [r for r in ROWS if paper or r in present]
+    rows += sorted(present - set(ROWS))  # variants the paper does not have go last
+    return rows
+
+
+def _fmt(value: float | None) -> str:
+    return "–" if value is None or math.isnan(value) else f"{value:.2f}"
+
+
+def _block(cells, row, domain, paper: bool) -> list[str]:
+    cell = cells.get((*row, domain))
+    ref = PAPER.get(row, {}).get(domain) if paper else None
+    out = []
+    for i, m in enumerate(METRICS):
+        s = _fmt(getattr(cell, m) if cell else None)
+        if paper and ref is not None:
+            s += f" ({_fmt(float(ref[i]))})"
+        out.append(s)
+    n = str(cell.n) if cell else "0"
+    if paper and ref is not None:
+        n += f" ({PAPER_N})"
+    return out + [n]
+
+
+# --------------------------------------------------------------------------------------------
+# Rendering
+
+
+def render_markdown(cells, paper: bool = False) -> str:
+    head = ["Planner"]
+    for d in DOMAINS:
+        head += [f"{d.capitalize()}: {METRIC_TITLES[0]}", *METRIC_TITLES[1:], "n"]
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "---|" + "---:|" * (len(head) - 1)]
+    for row in _rows(cells, paper):
+        vals = [label(*row)]
+        for d in DOMAINS:
+            vals += _block(cells, row, d, paper)
+        lines.append("| " + " | ".join(vals) + " |")
+    caption = CAPTION + (" " + PAPER_NOTE if paper else "")
+    return "**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n"
+
+
+def _latex_escape(text: str) -> str:
+    return text.replace("%", r"\%").replace("&", r"\&").replace("_", r"\_")
+
+
+def render_latex(cells, paper: bool = False) -> str:
+    k = len(METRICS) + 1  # columns per domain block, n included
+    spec = "l" + "|".join(["r" * k] * len(DOMAINS))
+    lines = [
+        r"% Requires \usepackage{booktabs,amsmath}.",
+        r"\begin{table*}[t]",
+        r"\centering",
+        r"\caption{" + _latex_escape(CAPTION + (" " + PAPER_NOTE if paper else "")) + "}",
+        r"\label{tab:table1}",
+        r"\begin{tabular}{" + spec + "}",
+        r"\toprule",
+        " & ".join([""] + [rf"\multicolumn{{{k}}}{{c}}{{\textbf{{{DOMAIN_TITLES[d]}}}}}"
+                           for d in DOMAINS]) + r" \\",
+        "".join(rf"\cmidrule(lr){{{2 + i * k}-{1 + (i + 1) * k}}}" for i in range(len(DOMAINS))),
+        " & ".join([r"\textbf{Planner}"]
+                   + [_latex_escape(t) for t in METRIC_TITLES + ("$n$",)] * len(DOMAINS))
+        + r" \\",
+        r"\midrule",
+    ]
+    previous = None
+    for row in _rows(cells, paper):
+        if previous is not None and row[0] != previous:
+            lines.append(r"\midrule")
+        previous = row[0]
+        vals = [_latex_label(*row)]
+        for d in DOMAINS:
+            vals += [v.replace("–", "--") for v in _block(cells, row, d, paper)]
+        lines.append(" & ".join(vals) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table*}"]
+    return "\n".join(lines) + "\n"
+
+
+def plot(cells, path: str | Path, paper: bool = False) -> None:
+    """Stacked bars of plan/exec/pred seconds per variant, one panel per domain (PNG)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = _rows(cells, paper=False)
+    width = len(DOMAINS) * (1.5 + 0.7 * len(rows))
+    fig, axes = plt.subplots(1, len(DOMAINS), figsize=(width, 4.5), sharey=True, squeeze=False)
+    stages = (("plan", "Plan", "tab:blue"), ("exec", "Exec", "tab:orange"),
+              ("pred", "Pred", "tab:green"))
+    x = np.arange(len(rows))
+    for ax, domain in zip(axes[0], DOMAINS):
+        bottom = np.zeros(len(rows))
+        for metric, name, color in stages:
+            h = np.array([getattr(cells[(*r, domain)], metric) if (*r, domain) in cells
+                          else 0.0 for r in rows])
+            ax.bar(x, h, bottom=bottom, color=color, label=name, width=0.7)
+            bottom += h
+        for i, r in enumerate(rows):
+            if (*r, domain) not in cells:
+                ax.text(i, 0, "no trials", ha="center", va="bottom", rotation=90, fontsize=8)
+        if paper:
+            ref = [PAPER.get(r, {}).get(domain) for r in rows]
+            xs = [i for i, v in enumerate(ref) if v is not None]
+            ax.scatter(xs, [ref[i][5] for i in xs], marker="_", s=400, color="black",
+                       label="Paper total", zorder=3)
+        ax.set_title(DOMAIN_TITLES[domain])
+        ax.set_xticks(x, [label(*r) for r in rows], rotation=30, ha="right")
+        ax.grid(axis="y", alpha=0.3)
+    axes[0][0].set_ylabel("Mean time per trial (s)")
+    axes[0][-1].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m experiments.tables", description=__doc__,
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("dirs", nargs="+", metavar="DIR",
+                        help="job or sweep directories (searched recursively)")
+    parser.add_argument("--out", default="results/tables/table1",
+                        help="output path without suffix; writes .md, .tex and .png")
+    parser.add_argument("--paper", action="store_true",
+                        help="show the paper's value in parentheses beside each of ours")
+    parser.add_argument("--backend", default=None,
+                        help="keep only trials of this backend (needed if several are present)")
+    args = parser.parse_args(argv)
+    try:
+        cells = summarize(load_trials(args.dirs), backend=args.backend)
+    except (ValueError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+    out = Path(args.out)
+    md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    md = render_markdown(cells, paper=args.paper)
+    md_path.write_text(md, encoding="utf-8")
+    tex_path.write_text(render_latex(cells, paper=args.paper), encoding="utf-8")
+    plot(cells, png_path, paper=args.paper)
+    print(md)
+    print(f"wrote {md_path}, {tex_path}, {png_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,19 @@
+"""Shared fixtures."""
+
+import pytest
+
+
+@pytest.fixture
+def x64():
+    """Enable jax float64 for one test and restore the previous setting afterwards.
+
+    Request it by name (`def test_f(x64): ...`); arrays created inside the test may be float64.
+    """
+    import jax
+
+    previous = bool(jax.config.read("jax_enable_x64"))
+    jax.config.update("jax_enable_x64", True)
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_x64", previous)

@@ -1,0 +1,221 @@
+"""TrialStore: resume after a kill, atomic files, dedupe, schema errors."""
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from experiments.store import PARTS_DIR, SCHEMA, TRIALS_FILE, TrialStore, validate_rows
+
+
+def trial(i, **changes):
+    row = {
+        "success": i % 3 != 0, "num_iters": 1 + i % 5, "plan_s": 0.1 * i, "exec_s": 10.0 + i,
+        "pred_s": 0.0, "total_s": 10.0 + 1.1 * i, "num_contacts": i % 4,
+        "path_length": 1.0 + i, "expansions": 100 * i,
+        "failure": "" if i % 3 != 0 else "max_iters", "scene_seed": 1000 + i, "scene_index": i,
+        "domain": "pipes", "planner": "chs", "predictor": "none", "backend": "geometric",
+        "batch_wall_s": 2.5,
+    }
+    row.update(changes)
+    return row
+
+
+def indices(table):
+    return table.column("scene_index").to_pylist()
+
+
+def test_append_read_roundtrip(tmp_path):
+    store = TrialStore(tmp_path)
+    assert store.read().num_rows == 0 and store.done_indices() == set()
+    assert store.variant() is None
+    assert store.append([trial(2), trial(0), trial(1)]) == 3
+    assert store.append([trial(3)]) == 1
+    table = store.read()
+    assert table.schema == SCHEMA
+    assert indices(table) == [0, 1, 2, 3]
+    assert store.done_indices() == {0, 1, 2, 3}
+    assert table.to_pylist()[1] == trial(1)
+    assert store.variant() == {"domain": "pipes", "planner": "chs", "predictor": "none",
+                                   "backend": "geometric"}
+    # trials.parquet is the consolidated table, readable on its own.
+    assert indices(pq.read_table(tmp_path / TRIALS_FILE)) == [0, 1, 2, 3]
+    assert len(list((tmp_path / PARTS_DIR).glob("part-*.parquet"))) == 2
+    assert store.append([]) == 0
+
+
+def test_reading_dedupes_repeated_scene_index(tmp_path):
+    store = TrialStore(tmp_path)
+    store.append([trial(0), trial(1)])
+    # A part holding scene 1 again (e.g. written by an older run with another batch layout).
+    pq.write_table(validate_rows([trial(1, num_iters=9), trial(2)]),
+                   tmp_path / PARTS_DIR / "part-000001-000002-deadbeef.parquet")
+    table = store.read()
+    assert indices(table) == [0, 1, 2]
+    assert store.consolidate().num_rows == 3
+    assert indices(pq.read_table(tmp_path / TRIALS_FILE)) == [0, 1, 2]
+
+
+def test_trials_parquet_alone_is_read(tmp_path):
+    TrialStore(tmp_path / "job").append([trial(0), trial(1)])
+    copy = tmp_path / "copy"
+    copy.mkdir()
+    os.replace(tmp_path / "job" / TRIALS_FILE, copy / TRIALS_FILE)
+    assert TrialStore(copy).done_indices() == {0, 1}
+
+
+def test_stray_tmp_files_are_ignored_and_removed(tmp_path):
+    store = TrialStore(tmp_path)
+    store.append([trial(0)])
+    stray_part = tmp_path / PARTS_DIR / "part-000001-000001-00000000.parquet.tmp-999"
+    stray_trials = tmp_path / f"{TRIALS_FILE}.tmp-999"
+    stray_part.write_bytes(b"PAR1 half a file")
+    stray_trials.write_bytes(b"PAR1 torn")
+    assert store.done_indices() == {0}  # ignored by the reader
+    store = TrialStore(tmp_path)  # a resumed job removes them
+    assert not stray_part.exists() and not stray_trials.exists()
+    store.append([trial(1)])
+    assert indices(store.read()) == [0, 1]
+
+
+_WRITER = textwrap.dedent("""
+    import sys, time
+    import pyarrow.parquet as pq
+    import experiments.store as store_mod
+    sys.path.insert(0, {tests!r})
+    from test_store import trial
+
+    stage = sys.argv[2]
+    real_write = pq.write_table
+    calls = []
+
+    def hanging_write(table, where, **kw):
+        calls.append(str(where))
+        is_part = "{parts}" in str(where)
+        if (stage == "part" and is_part) or (stage == "consolidate" and not is_part):
+            with open(where, "wb") as f:
+                f.write(b"PAR1 partial")  # half a file under the temporary name
+                f.flush()
+            print("HANGING", flush=True)
+            time.sleep(600)
+        real_write(table, where, **kw)
+
+    store_mod.pq.write_table = hanging_write
+    s = store_mod.TrialStore(sys.argv[1])
+    s.append([trial(0), trial(1)])
+    s.append([trial(2), trial(3)])
+""")
+
+
+def _run_and_kill(tmp_path, root, stage):
+    script = tmp_path / "writer.py"
+    script.write_text(_WRITER.format(tests=os.path.dirname(__file__), parts=PARTS_DIR))
+    proc = subprocess.Popen([sys.executable, str(script), str(root), stage],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stdout.readline()
+        assert line.strip() == "HANGING", proc.stderr.read()
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=30)
+
+
+@pytest.mark.parametrize("stage", ["part", "consolidate"])
+def test_killed_mid_write_resumes_without_loss_or_duplicates(tmp_path, stage):
+    root = tmp_path / "job"
+    _run_and_kill(tmp_path, root, stage)  # killed while writing the first batch
+    assert list(root.rglob("*.tmp-*")), "the kill should leave a temporary file behind"
+
+    store = TrialStore(root)
+    done = store.done_indices()
+    # Killed while writing the part: the batch is not there. Killed while consolidating:
+    # the part is complete and counts although trials.parquet was never written.
+    assert done == (set() if stage == "part" else {0, 1})
+    assert not list(root.rglob("*.tmp-*"))
+
+    # Resume the way a runner does: skip what is done, append the rest batch by batch.
+    for batch in ([0, 1], [2, 3], [4]):
+        todo = [i for i in batch if i not in store.done_indices()]
+        if todo:
+            store.append([trial(i) for i in todo])
+    table = store.read()
+    assert indices(table) == [0, 1, 2, 3, 4]
+    assert indices(pq.read_table(root / TRIALS_FILE)) == [0, 1, 2, 3, 4]
+    assert table.to_pylist() == [trial(i) for i in range(5)]
+
+
+def test_appending_a_stored_scene_raises(tmp_path):
+    store = TrialStore(tmp_path)
+    store.append([trial(0), trial(1)])
+    with pytest.raises(ValueError, match="scene_index.*scene 1 is already stored"):
+        store.append([trial(1), trial(2)])
+    assert store.done_indices() == {0, 1}
+
+
+def test_one_variant_per_store(tmp_path):
+    store = TrialStore(tmp_path)
+    store.append([trial(0)])
+    with pytest.raises(ValueError, match="'planner'"):
+        store.append([trial(1, planner="cmax")])
+    with pytest.raises(ValueError, match="'domain'"):
+        TrialStore(tmp_path / "other").append([trial(0), trial(1, domain="shelf")])
+
+
+@pytest.mark.parametrize("changes, column", [
+    ({"num_iters": 2.0}, "num_iters"),
+    ({"num_iters": "3"}, "num_iters"),
+    ({"num_iters": 2**31}, "num_iters"),
+    ({"num_contacts": -1}, "num_contacts"),
+    ({"success": 1}, "success"),
+    ({"plan_s": "fast"}, "plan_s"),
+    ({"exec_s": float("nan")}, "exec_s"),
+    ({"total_s": -1.0}, "total_s"),
+    ({"expansions": True}, "expansions"),
+    ({"domain": 3}, "domain"),
+    ({"success": True, "failure": "no_path"}, "failure"),
+    ({"success": False, "failure": ""}, "failure"),
+    ({"success": False, "failure": "crashed"}, "failure"),
+    ({"extra_column": 1}, "extra_column"),
+])
+def test_schema_violations_name_the_column(tmp_path, changes, column):
+    store = TrialStore(tmp_path)
+    with pytest.raises(ValueError, match=f"'{column}'"):
+        store.append([trial(1), trial(2, **changes)])
+    assert store.read().num_rows == 0  # nothing of the bad batch was written
+
+
+def test_missing_column_and_repeated_index(tmp_path):
+    row = trial(0)
+    del row["pred_s"]
+    with pytest.raises(ValueError, match="missing column 'pred_s'"):
+        validate_rows([row])
+    with pytest.raises(ValueError, match="'scene_index' repeats 4"):
+        validate_rows([trial(4), trial(4)])
+
+
+def test_numpy_scalars_and_tables_are_accepted(tmp_path):
+    import numpy as np
+
+    row = trial(5, success=np.bool_(True), failure="", num_iters=np.int32(4),
+                plan_s=np.float32(0.5), scene_index=np.int64(5))
+    store = TrialStore(tmp_path)
+    store.append([row])
+    store.append(pa.Table.from_pylist([trial(6)]))
+    got = store.read().to_pylist()
+    assert got[0]["num_iters"] == 4 and got[0]["plan_s"] == 0.5
+    assert indices(store.read()) == [5, 6]
+
+
+def test_meta_guards_resume_with_changed_settings(tmp_path):
+    meta = {"seed": 0, "planner": {"name": "chs", "eps": 2.0}}
+    TrialStore(tmp_path, meta=meta).append([trial(0)])
+    assert TrialStore(tmp_path, meta=dict(meta)).done_indices() == {0}  # same settings
+    changed = {"seed": 0, "planner": {"name": "chs", "eps": 3.0}}
+    with pytest.raises(ValueError, match=r"planner\.eps: 2\.0 -> 3\.0"):
+        TrialStore(tmp_path, meta=changed)
+    assert TrialStore(tmp_path).done_indices() == {0}  # without meta: no check

@@ -26,14 +26,20 @@ def dh_transform(a, d, alpha, theta):
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
+def _matmul4(a, b):
+    """(..., 4, 4) @ (..., 4, 4) as broadcast multiply-adds: XLA fuses these, whereas a batched
+    dot of tiny matrices is several times slower on CPU."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
 def link_frames(robot: Robot, q) -> jnp.ndarray:
     """World poses of DH frames 0..6, (..., 7, 4, 4); frame 0 is the base (identity)."""
     q = jnp.asarray(q)
     local = dh_transform(robot.dh_a, robot.dh_d, robot.dh_alpha, q)  # (..., 6, 4, 4)
     eye = jnp.broadcast_to(jnp.eye(4, dtype=local.dtype), q.shape[:-1] + (4, 4))
-    frames = [eye]
-    for i in range(6):
-        frames.append(frames[-1] @ local[..., i, :, :])
+    frames = [eye, local[..., 0, :, :]]
+    for i in range(1, 6):
+        frames.append(_matmul4(frames[-1], local[..., i, :, :]))
     return jnp.stack(frames, axis=-3)
 
 
@@ -43,9 +49,27 @@ def flange_pose(robot: Robot, q) -> jnp.ndarray:
 
 
 def transform_points(frames, link, p_local):
-    """World coordinates of points fixed in links: frames (..., 7, 4, 4), link (N,), p (N, 3)."""
-    t = jnp.take(frames, link, axis=-3)  # (..., N, 4, 4)
-    return jnp.einsum("...nij,nj->...ni", t[..., :3, :3], p_local) + t[..., :3, 3]
+    """World coordinates of points fixed in links: frames (..., 7, 4, 4), link (N,), p (N, 3).
+
+    With a concrete `link` (the usual case: the robot is closed over) the points are grouped by
+    link statically, which avoids gathering one 4x4 frame per point.
+    """
+    try:
+        links = np.asarray(link)
+    except jax.errors.TracerArrayConversionError:
+        t = jnp.take(frames, link, axis=-3)  # (..., N, 4, 4)
+        return jnp.sum(t[..., :3, :3] * p_local[:, None, :], axis=-1) + t[..., :3, 3]
+    order = np.argsort(links, kind="stable")
+    if np.any(np.diff(links) < 0):  # not grouped: transform in sorted order, then restore
+        inverse = np.argsort(order)
+        return transform_points(frames, links[order], jnp.asarray(p_local)[order])[..., inverse, :]
+    out = []
+    for k in np.unique(links):
+        sel = np.nonzero(links == k)[0]
+        f = frames[..., int(k), :, :]
+        p = jnp.asarray(p_local)[sel[0]:sel[-1] + 1]
+        out.append(jnp.sum(f[..., None, :3, :3] * p[:, None, :], axis=-1) + f[..., None, :3, 3])
+    return jnp.concatenate(out, axis=-2)
 
 
 def point_jacobian(robot: Robot, q, link, p_local) -> jnp.ndarray:

@@ -1,0 +1,62 @@
+"""Collision Hypothesis Sets and the store of invalidated edges (shared with CMAX's χ).
+
+A contact at q_col whose most proximal link in contact is k adds κ = the voxels of links k..6 at
+q_col (the voxelization rule with the swept margin, so κ holds every voxel that could have
+triggered the detection), restricted to the unknown region, minus known-free. At least one voxel
+of κ is occupied. Every free sweep is subtracted from every κ. A κ larger than the capacity K is
+kept as a uniform random subsample and marked inexact (it then biases costs but never prunes).
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import blindjax.robot as robot_lib
+from blindjax.planning.costs import CostData
+from blindjax.world import VoxelGrid, sphere_voxels, swept_margin
+
+
+def hypothesis_voxels(grid: VoxelGrid, robot: robot_lib.Robot, q_col, first_link,
+                      region) -> jax.Array:
+    """bool (X, Y, Z): voxels of links >= first_link at q_col inside `region`."""
+    spheres = robot_lib.link_spheres(robot, q_col)
+    keep = robot.sphere_link >= first_link
+    # Spheres of links before first_link are moved far outside the grid, where nothing stamps.
+    spheres = jnp.where(keep[:, None], spheres, jnp.array([1e3, 1e3, 1e3, 0.0]))
+    max_radius = float(np.max(np.asarray(robot.sphere_radius)))  # robot is closed over: concrete
+    mask = sphere_voxels(grid, spheres, swept_margin(grid), max_radius)
+    return mask & region
+
+
+def add_hypothesis(data: CostData, slot, mask, key) -> CostData:
+    """Write the voxels of `mask` into hypothesis `slot` (subsampled to K when larger)."""
+    k = data.kappa_idx.shape[-2]
+    flat = mask.reshape(-1)
+    prio = jnp.where(flat, jax.random.uniform(key, flat.shape), 2.0)
+    neg, order = jax.lax.top_k(-prio, k)
+    chosen = -neg < 2.0
+    idx = jnp.stack(jnp.unravel_index(order, mask.shape), axis=-1).astype(jnp.int32)
+    exact = jnp.sum(flat) <= k
+    return data.replace(
+        kappa_idx=data.kappa_idx.at[slot].set(idx),
+        kappa_valid=data.kappa_valid.at[slot].set(chosen),
+        kappa_exact=data.kappa_exact.at[slot].set(exact),
+    )
+
+
+def subtract_free(data: CostData, free) -> CostData:
+    """κ_i <- κ_i minus known-free voxels, for every hypothesis."""
+    i = data.kappa_idx
+    is_free = free[i[..., 0], i[..., 1], i[..., 2]]
+    return data.replace(kappa_valid=data.kappa_valid & ~is_free)
+
+
+def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
+    """Record an attempted and invalidated (vertex, action) pair."""
+    return data.replace(
+        invalid_z=data.invalid_z.at[slot].set(z_abs.astype(jnp.int32)),
+        invalid_action=data.invalid_action.at[slot].set(jnp.int32(action)),
+        invalid_valid=data.invalid_valid.at[slot].set(True),
+    )

@@ -1,0 +1,224 @@
+"""Edge cost models of the paper: CHS, CMAX and the occupancy-map (Ŵ_unknown) penalty.
+
+c(e) = c_dist * (1 + alpha * c_CHS + cmax_penalty * c_CMAX + beta * c_W), infinite when e hits
+known occupancy, was attempted and invalidated (CHS, CMAX), has CHS validity 0, or (Ŵ only)
+meets a voxel with estimated occupancy above the threshold. Penalties are per unit of
+joint-space distance so that the lattice resolution does not change their meaning; every cost is
+>= c_dist, which keeps the joint-distance heuristic admissible.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+import blindjax.robot as robot_lib
+from blindjax.world import VoxelGrid, spheres_hit, swept_margin
+
+PLANNERS = ("chs", "cmax", "wunknown")
+# Ŵ levels: c_W(e) is the largest level exceeded by some voxel of S(e) (max occupancy over S(e),
+# quantized), computed with one distance field per level.
+OCCUPANCY_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.8, 0.9)
+
+
+@dataclasses.dataclass(frozen=True)
+class CostConfig:
+    """Static weights of the cost models (documented defaults; see conf/planner/*.yaml).
+
+    planner: 'chs' | 'cmax' | 'wunknown'. alpha: CHS weight (alpha >> beta, as in the paper).
+    beta: occupancy-penalty weight (0 disables c_W). cmax_delta: CMAX hypersphere radius in lattice
+    cells. cmax_penalty: CMAX weight. occupied_threshold: Ŵ-only pruning level (0.8 in the paper).
+    n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the last
+    `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of those
+    sphere samples (the nearest to each κ) are tested — both give a lower bound of the full
+    count, so CHS never prunes on it falsely.
+    """
+
+    planner: str = "chs"
+    alpha: float = 10.0
+    beta: float = 0.0
+    cmax_delta: float = 3.0
+    cmax_penalty: float = 100.0
+    occupied_threshold: float = 0.8
+    n_samples: int = 4
+    count_samples: int = 2
+    count_near: int = 8
+
+    def __post_init__(self):
+        if self.planner not in PLANNERS:
+            raise ValueError(f"unknown planner {self.planner!r}; choose one of {PLANNERS}")
+        for name in ("alpha", "beta", "cmax_delta", "cmax_penalty"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if not 0.0 < self.occupied_threshold < 1.0:
+            raise ValueError(f"occupied_threshold must be in (0, 1), got {self.occupied_threshold}")
+        if self.occupied_threshold not in OCCUPANCY_LEVELS:
+            raise ValueError(f"occupied_threshold must be one of {OCCUPANCY_LEVELS}")
+        if not 1 <= self.count_samples <= self.n_samples:
+            raise ValueError(f"count_samples must be in [1, n_samples={self.n_samples}]")
+
+
+@struct.dataclass(frozen=True)
+class CostData:
+    """Per-scene inputs of the edge cost (add a leading batch axis to vmap over scenes).
+
+    known_dist: (X, Y, Z) distance field of the known occupancy (cabinet walls).
+    level_dist: (L, X, Y, Z) distance fields of {Ŵ > level_l} for OCCUPANCY_LEVELS.
+    kappa_idx: (H, K, 3) int32 CHS voxels; kappa_valid: (H, K) bool; kappa_exact: (H,) bool
+      (False when a set was subsampled to K voxels: it then never drives P to 0).
+    invalid_z: (E, D) int32 lattice vertices (absolute: z of the trial's first lattice) of
+      attempted and invalidated edges with invalid_action (E,) int32, invalid_valid (E,) bool.
+    z_offset: (D,) int32 absolute z of the current search lattice's vertex 0.
+    """
+
+    known_dist: jax.Array
+    level_dist: jax.Array
+    kappa_idx: jax.Array
+    kappa_valid: jax.Array
+    kappa_exact: jax.Array
+    invalid_z: jax.Array
+    invalid_action: jax.Array
+    invalid_valid: jax.Array
+    z_offset: jax.Array
+
+
+def chs_validity(counts, sizes, exact):
+    """P(v(e) = 1 | κ) = Π_i (1 - |S(e) ∩ κ_i| / |κ_i|) over (..., H); empty sets are ignored.
+
+    A subsampled set (exact False) is capped below 1 so that it never proves invalidity alone.
+    """
+    sizes = jnp.asarray(sizes, jnp.float32)
+    frac = jnp.where(sizes > 0, counts / jnp.maximum(sizes, 1.0), 0.0)
+    frac = jnp.where(exact, frac, jnp.minimum(frac, 1.0 - 1.0 / jnp.maximum(sizes + 1.0, 2.0)))
+    return jnp.prod(1.0 - frac, axis=-1)
+
+
+def cmax_penalty(z_from, action, invalid_z, invalid_action, invalid_valid, delta):
+    """max over same-action discrepancies within delta cells of 1/d (inf at d = 0); (M,)."""
+    d = jnp.linalg.norm((z_from[:, None, :] - invalid_z[None]).astype(jnp.float32), axis=-1)
+    near = invalid_valid[None] & (invalid_action[None] == action[:, None]) & (d < delta)
+    inv_d = jnp.where(d > 0, 1.0 / jnp.maximum(d, 1e-6), jnp.inf)
+    return jnp.max(jnp.where(near, inv_d, 0.0), axis=-1, initial=0.0)
+
+
+def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int):
+    """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
+
+    spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K).
+    Only the n_near samples closest to κ_h's bounding box are tested against its voxels (the
+    world module's voxelization rule, exactly). When more than n_near samples reach the box the
+    result is a lower bound of the count, so P(valid) is never under-estimated to 0.
+    """
+    c, r = spheres[..., :3], spheres[..., 3]
+    g = grid.world_to_index(c)
+    reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
+    reach2 = reach * reach
+    n_near = min(n_near, spheres.shape[-2])
+
+    def one(idx, valid):
+        big = jnp.int32(1 << 20)
+        lo = jnp.min(jnp.where(valid[:, None], idx, big), axis=0)
+        hi = jnp.max(jnp.where(valid[:, None], idx, -big), axis=0)
+        gap = jnp.maximum(jnp.maximum(lo - g, g - hi), 0).astype(jnp.float32)
+        score = jnp.linalg.norm(gap, axis=-1) - reach  # <= 0: the sample can reach the box
+        neg, sel = jax.lax.top_k(-score, n_near)
+        near = -neg <= 0.0
+        gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
+        rs = jnp.take_along_axis(reach2, sel, axis=-1)
+        d = (idx[None, :, None, :] - gs[:, None, :, :]).astype(jnp.float32)
+        inside = (jnp.sum(d * d, axis=-1) <= rs[:, None, :]) & near[:, None, :]
+        return jnp.sum(jnp.any(inside, axis=-1) & valid[None] & grid.contains(idx)[None],
+                       axis=-1, dtype=jnp.int32)
+
+    return jax.lax.map(lambda a: one(*a), (kappa_idx, kappa_valid)).T
+
+
+def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
+    """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`."""
+    n, n_count = config.n_samples, config.count_samples
+    t = jnp.arange(1, n + 1, dtype=jnp.float32) / n
+    margin = swept_margin(grid)
+    prune_level = OCCUPANCY_LEVELS.index(config.occupied_threshold)
+    levels = jnp.asarray(OCCUPANCY_LEVELS, jnp.float32)
+
+    def edge_cost(data: CostData, q_from, q_to, z_from, action):
+        c_dist = jnp.linalg.norm(q_to - q_from, axis=-1)
+        q = (1.0 - t[:, None]) * q_from[:, None, :] + t[:, None] * q_to[:, None, :]
+        spheres = robot_lib.link_spheres(robot, q)  # (M, T, S, 4)
+        flat = spheres.reshape(spheres.shape[0], -1, 4)
+        infeasible = jnp.any(spheres_hit(grid, data.known_dist, flat, margin), axis=-1)
+        penalty = jnp.zeros_like(c_dist)
+        z_abs = z_from + data.z_offset
+        if config.planner in ("chs", "cmax"):
+            same = (jnp.all(z_abs[:, None, :] == data.invalid_z[None], axis=-1)
+                    & (action[:, None] == data.invalid_action[None]) & data.invalid_valid[None])
+            infeasible |= jnp.any(same, axis=-1)
+        if config.planner == "chs":
+            tail = spheres[:, n - n_count:].reshape(spheres.shape[0], -1, 4)
+            count = kappa_counts(grid, tail, margin, data.kappa_idx, data.kappa_valid,
+                                 config.count_near)
+            sizes = jnp.sum(data.kappa_valid, axis=-1)
+            p_valid = chs_validity(count, sizes, data.kappa_exact)
+            infeasible |= p_valid <= 0.0
+            penalty += config.alpha * (1.0 / jnp.maximum(p_valid, 1e-12) - 1.0)
+        if config.planner == "cmax":
+            pen = cmax_penalty(z_abs, action, data.invalid_z, data.invalid_action,
+                               data.invalid_valid, config.cmax_delta)
+            penalty += config.cmax_penalty * jnp.where(jnp.isinf(pen), 0.0, pen)
+        if config.beta > 0 or config.planner == "wunknown":
+            hits = jax.vmap(lambda d: jnp.any(spheres_hit(grid, d, flat, margin), axis=-1),
+                            out_axes=-1)(data.level_dist)  # (M, L)
+            c_w = jnp.max(jnp.where(hits, levels, 0.0), axis=-1)
+            penalty += config.beta * c_w
+            if config.planner == "wunknown":
+                infeasible |= hits[:, prune_level]
+        cost = c_dist * (1.0 + penalty)
+        return jnp.where(infeasible, jnp.inf, cost)
+
+    return edge_cost
+
+
+def make_heuristic(resolution):
+    """h(z) = sum_j |z_j - z_goal_j| * res_j: the lattice's unobstructed shortest path (each
+    action moves one joint by one step at cost res_j), so admissible and consistent whenever
+    every edge costs >= c_dist. The goal is absolute z = 0, i.e. -z_offset in the search lattice.
+    """
+    res = jnp.asarray(resolution, jnp.float32)
+
+    def heuristic(data: CostData, q, z):
+        return jnp.sum(jnp.abs(z + data.z_offset).astype(jnp.float32) * res, axis=-1)
+
+    return heuristic
+
+
+def empty_cost_data(grid: VoxelGrid, n_kappa: int, kappa_capacity: int, n_invalid: int,
+                    dim: int = 6) -> CostData:
+    """CostData with no hypotheses, no invalidated edges and nothing known but free space."""
+    far = jnp.full(grid.shape, 1e3, jnp.float32)
+    return CostData(
+        known_dist=far,
+        level_dist=jnp.broadcast_to(far, (len(OCCUPANCY_LEVELS),) + grid.shape),
+        kappa_idx=jnp.zeros((n_kappa, kappa_capacity, 3), jnp.int32),
+        kappa_valid=jnp.zeros((n_kappa, kappa_capacity), bool),
+        kappa_exact=jnp.ones((n_kappa,), bool),
+        invalid_z=jnp.zeros((n_invalid, dim), jnp.int32),
+        invalid_action=jnp.zeros((n_invalid,), jnp.int32),
+        invalid_valid=jnp.zeros((n_invalid,), bool),
+        z_offset=jnp.zeros((dim,), jnp.int32),
+    )
+
+
+def level_distance_fields(grid: VoxelGrid, occupancy_estimate, distance_fn) -> jax.Array:
+    """(L, X, Y, Z) distance fields of {Ŵ > level} for each OCCUPANCY_LEVELS entry."""
+    masks = occupancy_estimate[None] > jnp.asarray(OCCUPANCY_LEVELS)[:, None, None, None]
+    return jax.vmap(lambda m: distance_fn(grid, m))(masks)
+
+
+__all__ = [
+    "PLANNERS", "OCCUPANCY_LEVELS", "CostConfig", "CostData", "chs_validity", "cmax_penalty",
+    "kappa_counts",
+    "make_edge_cost", "make_heuristic", "empty_cost_data", "level_distance_fields",
+]

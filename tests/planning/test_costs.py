@@ -1,0 +1,182 @@
+"""Cost models against brute-force references and the completeness properties of the paper."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import blindjax.robot as R
+from blindjax import world as W
+from blindjax.planning import chs, costs
+
+ROBOT = R.ur10e()
+GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
+Q0 = np.array([2.773, -0.164, 2.007, 1.299, -1.202, 0.962], np.float32)  # flange at (0.6, 0, -0.15)
+
+
+def random_edges(rng, n, spread=0.6, step=0.03):
+    q0 = Q0 + rng.uniform(-spread, spread, (n, 6)).astype(np.float32)
+    a = rng.integers(0, 12, n)
+    q1 = q0.copy()
+    q1[np.arange(n), a // 2] += np.where(a % 2 == 0, step, -step)
+    return q0, q1, a.astype(np.int32)
+
+
+def random_world(rng, n_pipes=6):
+    prims = []
+    for _ in range(n_pipes):
+        x, z = rng.uniform(0.45, 0.9), rng.uniform(-0.45, 0.1)
+        prims.append(W.capsule([x, -0.5, z], [x + rng.uniform(-0.1, 0.1), 0.5, z], rng.uniform(0.01, 0.03)))
+    return np.asarray(W.rasterize(GRID, W.concat(*prims)))
+
+
+def test_kappa_counts_equal_the_world_swept_count():
+    rng = np.random.default_rng(0)
+    q0, q1, _ = random_edges(rng, 24)
+    kappa = np.argwhere(rng.random(GRID.shape) < 0.01)[:300].astype(np.int32)
+    valid = rng.random(len(kappa)) < 0.9
+    t = np.array([0.5, 1.0], np.float32)[:, None]
+    spheres = R.link_spheres(ROBOT, (1 - t) * q0[:, None] + t * q1[:, None]).reshape(24, -1, 4)
+    ours = np.asarray(costs.kappa_counts(GRID, spheres, W.swept_margin(GRID), kappa[None],
+                                         valid[None], n_near=spheres.shape[1]))[:, 0]
+    for i in range(24):
+        ref = W.sphere_count(GRID, spheres[i], W.swept_margin(GRID), kappa, valid)
+        assert ours[i] == int(ref)
+    # fewer tested samples can only lower the count (never prune falsely)
+    few = np.asarray(costs.kappa_counts(GRID, spheres, W.swept_margin(GRID), kappa[None],
+                                        valid[None], n_near=4))[:, 0]
+    assert np.all(few <= ours)
+
+
+def test_chs_validity_is_the_product_formula():
+    rng = np.random.default_rng(1)
+    counts = rng.integers(0, 10, (5, 3)).astype(np.float32)
+    sizes = np.array([10, 20, 0], np.float32)
+    want = np.prod(np.where(sizes > 0, 1 - counts / np.maximum(sizes, 1), 1.0), axis=1)
+    got = np.asarray(costs.chs_validity(counts, sizes, np.ones(3, bool)))
+    np.testing.assert_allclose(got, want, rtol=1e-6)
+    full = np.asarray(costs.chs_validity(np.array([[10.0]]), np.array([10.0]), np.array([False])))
+    assert full[0] > 0  # an inexact (subsampled) set never proves invalidity
+
+
+def test_cmax_penalty_matches_brute_force():
+    rng = np.random.default_rng(2)
+    inv_z = rng.integers(-3, 4, (7, 6)).astype(np.int32)
+    inv_a = rng.integers(0, 3, 7).astype(np.int32)
+    valid = np.array([1, 1, 1, 1, 1, 0, 1], bool)
+    z = rng.integers(-3, 4, (50, 6)).astype(np.int32)
+    z[0] = inv_z[0]
+    a = rng.integers(0, 3, 50).astype(np.int32)
+    a[0] = inv_a[0]
+    got = np.asarray(costs.cmax_penalty(z, a, inv_z, inv_a, valid, 3.0))
+    for i in range(50):
+        best = 0.0
+        for k in range(7):
+            d = np.linalg.norm(z[i] - inv_z[k])
+            if valid[k] and inv_a[k] == a[i] and d < 3.0:
+                best = max(best, np.inf if d == 0 else 1 / d)
+        assert got[i] == pytest.approx(best)
+    assert np.isinf(got[0])
+
+
+def contact_hypotheses(rng, occ, n_contacts):
+    """Collide random edges with the ground truth; build κ like the loop does."""
+    dist = W.distance_field(GRID, jnp.asarray(occ))
+    data = costs.empty_cost_data(GRID, n_contacts, 256, n_contacts)
+    free = np.zeros(GRID.shape, bool)
+    slot = 0
+    for _ in range(200):
+        if slot == n_contacts:
+            break
+        q0, q1, a = random_edges(rng, 1, step=0.2)
+        hit, _ = W.edge_collision(GRID, dist, ROBOT, q0[0], q1[0], n_samples=16)
+        if not bool(hit):
+            free |= np.asarray(W.swept_volume(GRID, ROBOT, q0[0], q1[0]))
+            continue
+        ts = np.linspace(0, 1, 33)[1:]
+        for t in ts:  # first contact
+            q = (1 - t) * q0[0] + t * q1[0]
+            sph = R.link_spheres(ROBOT, q)
+            hits = np.asarray(W.spheres_hit(GRID, dist, sph, W.swept_margin(GRID)))
+            if hits.any():
+                break
+        first = int(np.asarray(ROBOT.sphere_link)[hits].min())
+        mask = chs.hypothesis_voxels(GRID, ROBOT, jnp.asarray(q), first, jnp.ones(GRID.shape, bool))
+        assert np.any(np.asarray(mask) & occ)  # κ holds an occupied voxel
+        data = chs.add_hypothesis(data, slot, mask, jax.random.key(slot))
+        data = chs.add_invalid_edge(data, slot, jnp.zeros(6, jnp.int32) + slot, 0)
+        slot += 1
+    assert slot == n_contacts, slot
+    return chs.subtract_free(data, jnp.asarray(free)), dist
+
+
+@settings(max_examples=3, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 2**31 - 1))
+def test_chs_and_cmax_never_prune_a_free_edge(seed):
+    rng = np.random.default_rng(seed)
+    occ = random_world(rng)
+    data, dist = contact_hypotheses(rng, occ, 4)
+    q0, q1, a = random_edges(rng, 256)
+    hit, _ = W.edge_collision(GRID, dist, ROBOT, q0, q1, n_samples=4)
+    free_edges = ~np.asarray(hit)
+    assert free_edges.sum() > 20
+    z = jnp.asarray(rng.integers(10, 20, (256, 6)), jnp.int32)  # not the invalidated vertices
+    for planner in ("chs", "cmax"):
+        fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner=planner)))
+        c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+        assert np.all(np.isfinite(c[free_edges])), planner
+        assert np.all(c >= np.linalg.norm(q1 - q0, axis=1) - 1e-6)  # heuristic stays admissible
+
+
+def test_wunknown_can_prune_a_free_edge_from_a_noisy_contact():
+    """A mislocalized contact voxel above the threshold blocks an edge that is free in truth."""
+    rng = np.random.default_rng(5)
+    q0, q1, a = random_edges(rng, 64)
+    empty = W.distance_field(GRID, jnp.zeros(GRID.shape, bool))
+    hit, _ = W.edge_collision(GRID, empty, ROBOT, q0, q1, n_samples=4)
+    assert not np.asarray(hit).any()  # nothing is there: every edge is free in truth
+    # the noisy estimate of some contact lands on the path of edge 0
+    sph = np.asarray(R.link_spheres(ROBOT, q1[0]))
+    idx = np.asarray(GRID.world_to_index(sph[:, :3]))
+    inside = np.all((idx >= 0) & (idx < np.array(GRID.shape)), axis=1)
+    assert inside.any()
+    est = idx[np.argmax(inside)]
+    estimate = np.zeros(GRID.shape, np.float32)
+    estimate[tuple(est)] = 1.0
+    data = costs.empty_cost_data(GRID, 0, 8, 1).replace(
+        level_dist=costs.level_distance_fields(GRID, jnp.asarray(estimate), W.distance_field))
+    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="wunknown", beta=1.0)))
+    z = jnp.zeros((64, 6), jnp.int32)
+    c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+    assert np.isinf(c[0])
+    chs_fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0)))
+    c_chs = np.asarray(chs_fn(data.replace(kappa_idx=jnp.zeros((0, 8, 3), jnp.int32),
+                                           kappa_valid=jnp.zeros((0, 8), bool),
+                                           kappa_exact=jnp.zeros((0,), bool)),
+                              jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+    assert np.isfinite(c_chs[0]) and c_chs[0] > np.linalg.norm(q1[0] - q0[0])  # biased, not pruned
+
+
+def test_known_occupancy_and_invalidated_edges_are_infinite():
+    rng = np.random.default_rng(3)
+    q0, q1, a = random_edges(rng, 16)
+    sph = np.asarray(R.link_spheres(ROBOT, q1[0]))
+    idx = np.asarray(GRID.world_to_index(sph[:, :3]))
+    inside = np.all((idx >= 0) & (idx < np.array(GRID.shape)), axis=1)
+    wall = np.zeros(GRID.shape, bool)
+    wall[tuple(idx[np.argmax(inside)])] = True
+    data = costs.empty_cost_data(GRID, 0, 8, 2).replace(known_dist=W.distance_field(GRID, jnp.asarray(wall)))
+    z = jnp.asarray(np.arange(16)[:, None] * np.ones(6), jnp.int32)
+    data = chs.add_invalid_edge(data, 0, z[3], a[3])
+    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax")))
+    c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+    assert np.isinf(c[0]) and np.isinf(c[3])
+
+
+def test_bad_cost_config_is_a_clear_error():
+    with pytest.raises(ValueError, match="unknown planner"):
+        costs.CostConfig(planner="rrt")
+    with pytest.raises(ValueError, match="alpha"):
+        costs.CostConfig(alpha=-1)

@@ -1,9 +1,9 @@
 # blindjax experiment config (Hydra). One job = n_scenes scenes of one domain, one planner
 # variant (planner x predictor) and one execution backend. Schemas: experiments/config.py.
 #
-#   python -m experiments.run                           # one job: pipes, CHS, no predictor
+#   python -m experiments.run                           # the quickstart preset (4 small jobs)
 #   python -m experiments.run domain=shelf planner=cmax # pick other group options
-#   python -m experiments.run experiment=quickstart     # preset: a small sweep (no -m needed)
+#   python -m experiments.run experiment=null domain=shelf  # one single job, no preset
 #   python -m experiments.run experiment=table1         # preset: the paper's Table I sweep
 #   python -m experiments.run -m planner=chs,cmax,wunknown domain=pipes,shelf
 defaults:
@@ -13,8 +13,9 @@ defaults:
   - predictor: none
   - backend: geometric
   - _self_
-  # Presets come after _self_ so that they can override the top-level values below.
-  - experiment: null
+  # Presets come after _self_ so that they can override the top-level values below. The
+  # default preset is the quickstart; `experiment=table1` picks the paper's sweep instead.
+  - experiment: quickstart
 
 seed: 0            # base seed; scene i of a job comes from (seed, i): reruns repeat scenes
 n_scenes: 4        # scenes per job; small so a bare run finishes quickly (table1 uses 200)
@@ -27,6 +28,9 @@ loop:
 output_dir: ${hydra:runtime.output_dir}
 
 hydra:
+  callbacks:
+    table:
+      _target_: experiments.callbacks.PrintTable   # prints Table I when a sweep ends
   job:
     chdir: false       # keep the launch directory as cwd; outputs go to output_dir explicitly
     config:

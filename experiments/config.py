@@ -24,7 +24,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
@@ -68,13 +68,13 @@ class DomainConfig:
 class PlannerConfig:
     name: PlannerName = MISSING
     eps: float = 2.0
-    alpha: float = 100.0
+    alpha: float = 10.0
     beta: float = 1.0
     cmax_delta: int = 3
-    cmax_penalty: float = 1e3
+    cmax_penalty: float = 100.0
     occupied_threshold: float = 0.8
-    resolution_rad: float = 0.035
-    pop_batch: int = 256
+    resolution_rad: Optional[float] = None
+    pop_batch: int = 64
     capacity: int = 65536
 
 
@@ -161,7 +161,7 @@ class PlannerSpec:
     cmax_delta: int
     cmax_penalty: float
     occupied_threshold: float
-    resolution_rad: float
+    resolution_rad: float | None
     pop_batch: int
     capacity: int
 
@@ -220,7 +220,8 @@ def _validate(spec: RunSpec) -> None:
     _check(p.cmax_penalty >= 0, "planner.cmax_penalty", p.cmax_penalty, ">= 0")
     _check(0.0 <= p.occupied_threshold <= 1.0, "planner.occupied_threshold",
            p.occupied_threshold, "in [0, 1]")
-    _check(p.resolution_rad > 0, "planner.resolution_rad", p.resolution_rad, "> 0")
+    _check(p.resolution_rad is None or p.resolution_rad > 0, "planner.resolution_rad",
+           p.resolution_rad, "> 0 or null (per-joint default)")
     _check(p.pop_batch >= 1, "planner.pop_batch", p.pop_batch, ">= 1")
     _check(p.capacity >= p.pop_batch, "planner.capacity", p.capacity,
            f">= planner.pop_batch ({p.pop_batch})")

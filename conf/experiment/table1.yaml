@@ -8,7 +8,9 @@
 # resumes where it stopped: rerun with hydra.sweep.dir=multirun/table1/<time>. Then
 #   python -m experiments.tables multirun/table1/<time> --out results/tables/table1 --paper
 n_scenes: 200      # paper: 200 random problem instances per domain
-batch_size: 50     # 4 batched loop calls per job; raise to 200 where memory allows
+batch_size: 200    # one batched loop call per job on a GPU
+planner:
+  pop_batch: 256   # a GPU pays off with hundreds of nodes expanded per step and scene
 
 hydra:
   mode: MULTIRUN

@@ -8,6 +8,6 @@ name: wunknown
 eps: 2.0                 # WA* heuristic weight; as for CHS, so the planners compare equally
 occupied_threshold: 0.8  # paper: a voxel with estimated occupancy above 0.8 is occupied
 beta: 1.0                # occupancy-penalty weight for the voxels below the threshold
-resolution_rad: 0.035    # lattice step (~2 deg); placeholder until planning fixes it
-pop_batch: 256           # nodes popped and expanded per search step per scene (batched A*)
+resolution_rad: null    # per-joint steps moving the fastest point ~1 voxel (blindjax.loop.default_resolution)
+pop_batch: 64          # nodes popped and expanded per search step per scene (256+ on a GPU)
 capacity: 65536          # node-table slots per scene (2^16); a full table ends the search

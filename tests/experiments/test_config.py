@@ -41,9 +41,9 @@ def test_defaults():
         seed=0, n_scenes=4, batch_size=4, output_dir="out",
         loop=C.LoopSpec(max_iters=20, plan_timeout_s=5.0),
         domain=C.DomainSpec("pipes"),
-        planner=C.PlannerSpec(name="chs", eps=2.0, alpha=100.0, beta=1.0, cmax_delta=3,
-                              cmax_penalty=1e3, occupied_threshold=0.8, resolution_rad=0.035,
-                              pop_batch=256, capacity=65536),
+        planner=C.PlannerSpec(name="chs", eps=2.0, alpha=10.0, beta=1.0, cmax_delta=3,
+                              cmax_penalty=100.0, occupied_threshold=0.8, resolution_rad=None,
+                              pop_batch=64, capacity=65536),
         predictor=C.PredictorSpec("none"),
         backend=C.BackendSpec(name="geometric", joint_speed=0.3, joint_accel=1.0, settle_s=1.0,
                               contact_noise_m=0.03))
@@ -59,7 +59,7 @@ def test_every_group_option_composes(group, option):
     assert section.name == option and type(section.name) is str
     # Plain values only: the library never sees OmegaConf or enums.
     for f in dataclasses.fields(section):
-        assert type(getattr(section, f.name)) in (str, int, float)
+        assert type(getattr(section, f.name)) in (str, int, float, type(None))
 
 
 @pytest.mark.parametrize("group", GROUP_OPTIONS)
@@ -126,10 +126,10 @@ def test_typo_or_wrong_type_in_a_yaml_file_fails(tmp_path):
     shutil.copytree(C.CONFIG_DIR, conf)
     chs = conf / "planner" / "chs.yaml"
     good = chs.read_text()
-    chs.write_text(good.replace("alpha: 100.0", "alpah: 100.0"))
+    chs.write_text(good.replace("alpha: 10.0", "alpah: 10.0"))
     with pytest.raises(ConfigCompositionException, match="Key 'alpah' not in 'PlannerConfig'"):
         compose_conf(config_dir=conf)
-    chs.write_text(good.replace("pop_batch: 256", "pop_batch: lots"))
+    chs.write_text(good.replace("pop_batch: 64", "pop_batch: lots"))
     with pytest.raises(ConfigCompositionException, match="full_key: planner.pop_batch"):
         compose_conf(config_dir=conf)
 

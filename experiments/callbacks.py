@@ -1,0 +1,27 @@
+"""Hydra callbacks: print the Table I layout of a sweep when it ends."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig
+
+from experiments import tables
+
+
+class PrintTable(Callback):
+    """After a multirun, render the sweep's trials as the paper's Table I (markdown + files)."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
+        sweep_dir = Path(config.hydra.sweep.dir)
+        if not tables.find_job_dirs([sweep_dir]):
+            return
+        cells = tables.summarize(tables.load_trials([sweep_dir]))
+        out = sweep_dir / "table1"
+        out.with_suffix(".md").write_text(tables.render_markdown(cells))
+        out.with_suffix(".tex").write_text(tables.render_latex(cells))
+        tables.plot(cells, out.with_suffix(".png"))
+        print()
+        print(tables.render_markdown(cells))
+        print(f"table and figure: {out}.md, {out}.tex, {out}.png")

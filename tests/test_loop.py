@@ -1,0 +1,101 @@
+"""The plan–execute loop on hand-built scenes: outcomes, bookkeeping, batching, determinism."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import blindjax.robot as R
+from blindjax import world as W
+from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.planning.costs import CostConfig
+
+ROBOT = R.ur10e()
+GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
+OFFSET, SHAPE = (12, 12, 10), (24, 40, 24)
+
+
+def nearest(sols, ref):
+    return sols[np.argmin(np.abs(sols - ref).sum(1))]
+
+
+def build_task():
+    q_start = R.solve_ik(ROBOT, [0.45, 0.0, -0.12], [1, 0, 0], jax.random.key(0))
+    q_start = nearest(q_start, np.array([np.pi, -1.0, 2.0, -1.0, -1.57, 0.0]))
+    q_goal = nearest(R.solve_ik(ROBOT, [0.78, 0.0, -0.12], [1, 0, 0], jax.random.key(1), n_seeds=64),
+                     q_start)
+    unknown = np.zeros(GRID.shape, bool)
+    unknown[tuple(slice(o, o + n) for o, n in zip(OFFSET, SHAPE))] = True
+    # a short pipe where the straight joint-space path passes, clear of the start and the goal
+    mid = np.asarray(R.link_spheres(ROBOT, 0.5 * (q_start + q_goal)))
+    ends = np.concatenate([np.asarray(R.link_spheres(ROBOT, q)) for q in (q_start, q_goal)])
+    gap = np.min(np.linalg.norm(mid[:, None, :3] - ends[None, :, :3], axis=-1) - ends[None, :, 3],
+                 axis=1)
+    lo = np.asarray(GRID.origin) + (np.array(OFFSET) + 2) * GRID.voxel_size  # inside the unknown
+    hi = np.asarray(GRID.origin) + (np.array(OFFSET) + np.array(SHAPE) - 2) * GRID.voxel_size
+    inside = np.all((mid[:, :3] > lo) & (mid[:, :3] < hi), axis=1)
+    c = mid[np.argmax(np.where(inside, gap, -1)), :3]
+    pipe = np.asarray(W.rasterize(GRID, W.capsule(c - [0, 0.04, 0], c + [0, 0.04, 0], 0.015)))
+    blocked = np.asarray(W.rasterize(GRID, W.capsule([0.78, -0.5, -0.12], [0.78, 0.5, -0.12], 0.03)))
+    occ = np.stack([pipe, np.zeros_like(pipe), blocked])
+    edt = jax.vmap(lambda o: W.distance_field(GRID, o))
+    known = occ & ~unknown  # everything outside the unknown region is known
+    dist = edt(jnp.asarray(occ))
+    margin = W.swept_margin(GRID)
+    for i, q in enumerate((q_start, q_goal)):
+        hits = jax.vmap(lambda d: W.spheres_hit(GRID, d, R.link_spheres(ROBOT, q), margin))(dist)
+        clear = ~np.asarray(hits).any(-1)
+        assert clear[0] and clear[1] and (i == 0 or not clear[2]), (i, clear)  # 2: goal blocked
+    return Task(true_dist=edt(jnp.asarray(occ)), known_dist=edt(jnp.asarray(known)),
+                unknown=jnp.asarray(unknown), q_start=jnp.asarray(np.stack([q_start] * 3), jnp.float32),
+                q_goal=jnp.asarray(np.stack([q_goal] * 3), jnp.float32))
+
+
+@pytest.fixture(scope="module")
+def task():
+    return build_task()
+
+
+def make_loop(planner="chs", max_iters=6):
+    cfg = LoopConfig(max_iters=max_iters, plan_timeout_s=120.0, eps=3.0, capacity=2 ** 15,
+                     cost=CostConfig(planner=planner))
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE)
+
+
+def sub(task, idx):
+    return jax.tree.map(lambda x: x[idx] if x.ndim and x.shape[0] == 3 else x, task)
+
+
+@pytest.fixture(scope="module")
+def chs_run(task):
+    return make_loop("chs").run(task, np.array([7, 8, 9]))
+
+
+def test_outcomes_and_bookkeeping(chs_run):
+    m = chs_run
+    # scene 0: a short pipe across the straight way -> contact(s), then success around it
+    assert m["success"][0] and m["failure"][0] == ""
+    assert m["num_contacts"][0] >= 1 and m["num_iters"][0] == m["num_contacts"][0] + 1
+    # scene 1: nothing in the way -> one iteration, no contact
+    assert m["success"][1] and m["num_iters"][1] == 1 and m["num_contacts"][1] == 0
+    # scene 2: an unknown obstacle sits on the goal -> never succeeds; ends at the iteration
+    # limit, with no path proven, or with the search budget spent -- never with an error
+    assert not m["success"][2] and m["failure"][2] in ("max_iters", "no_path", "plan_timeout")
+    np.testing.assert_allclose(m["total_s"], m["plan_s"] + m["exec_s"] + m["pred_s"])
+    assert np.all(m["exec_s"] > 0) and np.all(m["plan_s"] > 0) and np.all(m["expansions"] > 0)
+    assert np.all(m["pred_s"] == 0)
+
+
+def test_batch_of_one_gives_the_same_outcome(task, chs_run):
+    one = make_loop("chs").run(sub(task, slice(0, 1)), np.array([7]))
+    for k in ("success", "num_iters", "num_contacts", "expansions", "failure"):
+        assert one[k][0] == chs_run[k][0], k
+    np.testing.assert_allclose(one["path_length"][0], chs_run["path_length"][0], rtol=1e-5)
+    np.testing.assert_allclose(one["exec_s"][0], chs_run["exec_s"][0], rtol=1e-5)
+
+
+def test_a_planner_that_cannot_succeed_stops_at_max_iters(task):
+    m = make_loop("cmax", max_iters=1).run(sub(task, slice(2, 3)), np.array([9]))
+    assert not m["success"][0]
+    assert m["failure"][0] == "max_iters" and m["num_iters"][0] == 1
+    assert m["num_contacts"][0] == 1

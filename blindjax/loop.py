@@ -289,7 +289,7 @@ class Loop:
             if not found.any():
                 continue
             q_path, n_vert = self.paths(task, belief, result)
-            it_keys = jax.vmap(lambda k: jax.random.fold_in(k, it))(keys)
+            it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
             ex = self._execute(q_path, n_vert, task.true_dist, it_keys)
             found_j = jnp.asarray(found)
             m["exec_s"][found] += np.asarray(ex.exec_s)[found]

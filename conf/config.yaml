@@ -3,7 +3,7 @@
 #
 #   python -m experiments.run                           # the quickstart preset (4 small jobs)
 #   python -m experiments.run domain=shelf planner=cmax # pick other group options
-#   python -m experiments.run experiment=null domain=shelf  # one single job, no preset
+#   python -m experiments.run ~experiment domain=shelf  # one single job, no preset
 #   python -m experiments.run experiment=table1         # preset: the paper's Table I sweep
 #   python -m experiments.run -m planner=chs,cmax,wunknown domain=pipes,shelf
 defaults:

@@ -36,6 +36,7 @@ CONFIG_DIR = Path(__file__).resolve().parent.parent / "conf"
 class DomainName(enum.Enum):
     pipes = "pipes"
     shelf = "shelf"
+    empty = "empty"  # the cabinet and its target only: fast tests and demos
 
 
 class PlannerName(enum.Enum):

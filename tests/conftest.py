@@ -1,6 +1,12 @@
 """Shared fixtures."""
 
+import os
+
 import pytest
+
+# Offscreen MuJoCo rendering through EGL (Mesa on the development machines); must be set before
+# the first `import mujoco`. A machine without EGL still runs everything but the render test.
+os.environ.setdefault("MUJOCO_GL", "egl")
 
 
 @pytest.fixture

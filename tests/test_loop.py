@@ -43,7 +43,8 @@ def build_task():
     dist = edt(jnp.asarray(occ))
     margin = W.swept_margin(GRID)
     for i, q in enumerate((q_start, q_goal)):
-        hits = jax.vmap(lambda d: W.spheres_hit(GRID, d, R.link_spheres(ROBOT, q), margin))(dist)
+        spheres = R.link_spheres(ROBOT, q)
+        hits = jax.vmap(lambda d, s=spheres: W.spheres_hit(GRID, d, s, margin))(dist)
         clear = ~np.asarray(hits).any(-1)
         assert clear[0] and clear[1] and (i == 0 or not clear[2]), (i, clear)  # 2: goal blocked
     return Task(true_dist=edt(jnp.asarray(occ)), known_dist=edt(jnp.asarray(known)),

@@ -1,5 +1,6 @@
 """The UR10e: parameters, kinematics, Jacobians, collision spheres, surface points, MJCF."""
 
+from blindjax.robot.ik import ik_candidates, solve_ik
 from blindjax.robot.kinematics import (
     check_q,
     flange_pose,
@@ -9,7 +10,6 @@ from blindjax.robot.kinematics import (
     surface_points,
     transform_points,
 )
-from blindjax.robot.ik import ik_candidates, solve_ik
 from blindjax.robot.model import Robot, ur10e
 
 __all__ = [

@@ -23,7 +23,9 @@ def _fmt(v) -> str:
     return " ".join(f"{float(x):.9g}" for x in np.atleast_1d(v))
 
 
-def _capsule_geoms(robot: Robot, link: int, indent: str, rot=np.eye(3), pos=np.zeros(3)):
+def _capsule_geoms(robot: Robot, link: int, indent: str, rot=None, pos=None):
+    rot = np.eye(3) if rot is None else rot
+    pos = np.zeros(3) if pos is None else pos
     out = []
     for k, a, b, r in zip(np.asarray(robot.capsule_link), np.asarray(robot.capsule_p0),
                           np.asarray(robot.capsule_p1), np.asarray(robot.capsule_radius)):
@@ -42,14 +44,14 @@ def robot_body_xml(robot: Robot, kp: float = 2000.0) -> tuple[str, str]:
     lines = ['<body name="base" pos="0 0 0">', '  <site name="dh0" size="0.01"/>']
     lines += _capsule_geoms(robot, 0, "  ")
     indent = "  "
+    prev_pos, prev_quat = np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0])  # body 1 sits at the base
     for i in range(6):
         c, s = np.cos(al[i]), np.sin(al[i])
         rot = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
         pos = np.array([a[i], 0.0, d[i]])
         quat = np.array([np.cos(al[i] / 2), np.sin(al[i] / 2), 0.0, 0.0])
-        body_pos, body_quat = (prev_pos, prev_quat) if i else (np.zeros(3), np.array([1.0, 0, 0, 0]))
-        lines.append(f'{indent}<body name="{LINK_NAMES[i + 1]}" pos="{_fmt(body_pos)}" '
-                     f'quat="{_fmt(body_quat)}">')
+        lines.append(f'{indent}<body name="{LINK_NAMES[i + 1]}" pos="{_fmt(prev_pos)}" '
+                     f'quat="{_fmt(prev_quat)}">')
         inner = indent + "  "
         lines.append(
             f'{inner}<inertial pos="{_fmt(rot @ params.COM[i] + pos)}" quat="{_fmt(quat)}" '

@@ -14,7 +14,7 @@ from omegaconf import OmegaConf
 from experiments import config as C
 
 GROUP_OPTIONS = {
-    "domain": ["pipes", "shelf"],
+    "domain": ["pipes", "shelf", "empty"],
     "planner": ["chs", "cmax", "wunknown"],
     "predictor": ["none", "cnn", "diffusion"],
     "backend": ["geometric"],
@@ -36,9 +36,9 @@ def error_text(exc: BaseException) -> str:
 
 
 def test_defaults():
-    spec = C.to_spec(compose_conf(), output_dir="out")
+    spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
     assert spec == C.RunSpec(
-        seed=0, n_scenes=4, batch_size=4, output_dir="out",
+        seed=0, n_scenes=2, batch_size=2, output_dir="out",
         loop=C.LoopSpec(max_iters=20, plan_timeout_s=5.0),
         domain=C.DomainSpec("pipes"),
         planner=C.PlannerSpec(name="chs", eps=2.0, alpha=10.0, beta=1.0, cmax_delta=3,
@@ -107,7 +107,7 @@ def test_typo_in_override_key_fails(override, key):
     ("n_scenes=1.5", "n_scenes", "could not be converted to Integer"),
     ("planner.capacity=big", "planner.capacity", "could not be converted to Integer"),
     ("planner.name=astar", "planner.name", "expected one of [chs, cmax, wunknown]"),
-    ("domain.name=kitchen", "domain.name", "expected one of [pipes, shelf]"),
+    ("domain.name=kitchen", "domain.name", "expected one of [pipes, shelf, empty]"),
 ])
 def test_wrong_type_in_override_fails(override, key, says):
     with pytest.raises(ConfigCompositionException) as info:
@@ -154,7 +154,7 @@ def test_output_dir_needs_a_hydra_job_or_an_argument():
 
 
 @pytest.mark.parametrize("preset, n_scenes, params", [
-    ("quickstart", 4, {"domain": "pipes,shelf", "planner": "chs,cmax"}),
+    ("quickstart", 2, {"domain": "pipes,shelf", "planner": "chs,cmax"}),
     ("table1", 200, {"domain": "pipes,shelf", "planner": "chs,cmax,wunknown",
                      "predictor": "none"}),
 ])
@@ -191,10 +191,10 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
     assert out.returncode == 0, out.stderr
     jobs = sorted(line.split()[1:] for line in out.stdout.splitlines() if line.startswith("JOB"))
     assert jobs == [
-        ["pipes", "chs", "4", str(sweep / "domain=pipes,planner=chs")],
-        ["pipes", "cmax", "4", str(sweep / "domain=pipes,planner=cmax")],
-        ["shelf", "chs", "4", str(sweep / "domain=shelf,planner=chs")],
-        ["shelf", "cmax", "4", str(sweep / "domain=shelf,planner=cmax")],
+        ["pipes", "chs", "2", str(sweep / "domain=pipes,planner=chs")],
+        ["pipes", "cmax", "2", str(sweep / "domain=pipes,planner=cmax")],
+        ["shelf", "chs", "2", str(sweep / "domain=shelf,planner=chs")],
+        ["shelf", "cmax", "2", str(sweep / "domain=shelf,planner=cmax")],
     ]
     # Each job keeps its .hydra record (what makes a result reproducible).
     assert (sweep / "domain=pipes,planner=chs" / ".hydra" / "config.yaml").exists()

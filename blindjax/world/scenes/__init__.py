@@ -1,0 +1,38 @@
+"""Scene domains: the sink cabinet with pipes and the cluttered bookshelf (paper Sec. V).
+
+    scenes = sample("pipes", jax.random.key(0), 64)   # batched Scenes pytree
+    scene = sample_one("pipes", int(scenes.seeds[3]))  # == scenes.take(3)
+    xml = scenes.mjcf(3)                               # UR10e + scene 3 for MuJoCo / MJX
+
+Domains live in a registry (`register_domain`, `domain_names`, `get_domain`); "pipes",
+"shelf" and the trivial "empty" (cabinet + valve, for fast tests) are built in.
+"""
+
+from blindjax.world.scenes import pipes as _pipes  # noqa: F401  (registers pipes, empty)
+from blindjax.world.scenes import shelf as _shelf  # noqa: F401  (registers shelf)
+from blindjax.world.scenes.common import (
+    CABINET,
+    LABELS,
+    ROLE,
+    Cabinet,
+    Domain,
+    Scenes,
+    domain_names,
+    get_domain,
+    register_domain,
+    scene_mjcf,
+)
+from blindjax.world.scenes.generate import sample, sample_one, sample_seeds
+
+
+def render_scene(*args, **kwargs):
+    """See `blindjax.world.scenes.render.render_scene` (imports MuJoCo's renderer lazily)."""
+    from blindjax.world.scenes.render import render_scene as _render
+
+    return _render(*args, **kwargs)
+
+
+__all__ = [
+    "CABINET", "LABELS", "ROLE", "Cabinet", "Domain", "Scenes", "domain_names", "get_domain",
+    "register_domain", "render_scene", "sample", "sample_one", "sample_seeds", "scene_mjcf",
+]

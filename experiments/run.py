@@ -1,0 +1,177 @@
+"""Hydra entry point: run one job (n_scenes scenes of one domain with one planner variant).
+
+    python -m experiments.run                       # the quickstart preset (a small sweep)
+    python -m experiments.run -m domain=pipes,shelf planner=chs,cmax,wunknown
+    python -m experiments.run experiment=table1     # the paper's Table I, predictor-free rows
+
+Each job writes trials.parquet in its output directory, one batch at a time; rerunning a job
+(same output directory) skips the trials it already holds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+
+import hydra
+import jax
+import jax.numpy as jnp
+import numpy as np
+from omegaconf import DictConfig
+from tqdm import tqdm
+
+import blindjax.robot as robot_lib
+from blindjax import world
+from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.planning import costs, search
+from blindjax.sim.geometric import ExecutionConfig
+from blindjax.world import scenes as scene_lib
+from experiments.config import CONFIG_DIR, RunSpec, resume_key, to_spec
+from experiments.store import TrialStore
+
+MAX_ATTEMPTS = 20  # candidate scenes tried per scene index before giving up
+SOLVABLE_STEPS = 400  # search steps allowed to prove a scene solvable (deterministic budget)
+
+
+def scene_seed(seed: int, index: int, attempt: int) -> int:
+    """A stable 31-bit seed for candidate `attempt` of scene `index` of a job."""
+    h = hashlib.blake2b(f"{seed}/{index}/{attempt}".encode(), digest_size=4).digest()
+    return int.from_bytes(h, "little") & 0x7FFFFFFF
+
+
+def loop_config(spec: RunSpec) -> LoopConfig:
+    p, b = spec.planner, spec.backend
+    # Vanilla CHS and CMAX do not look at the occupancy estimate (paper, Results): beta only
+    # applies once a predictor is on.
+    beta = p.beta if (spec.predictor.name != "none" or p.name == "wunknown") else 0.0
+    res = None if p.resolution_rad is None else (p.resolution_rad,) * 6
+    return LoopConfig(
+        max_iters=spec.loop.max_iters, plan_timeout_s=spec.loop.plan_timeout_s, eps=p.eps,
+        pop_batch=p.pop_batch, capacity=p.capacity, resolution=res,
+        cost=costs.CostConfig(planner=p.name, alpha=p.alpha, beta=beta,
+                              cmax_delta=float(p.cmax_delta), cmax_penalty=p.cmax_penalty,
+                              occupied_threshold=p.occupied_threshold),
+        execution=ExecutionConfig(joint_speed=b.joint_speed, joint_accel=b.joint_accel,
+                                  settle_s=b.settle_s, contact_noise_m=b.contact_noise_m))
+
+
+class Job:
+    """The scenes, jitted loop and solvability filter of one job."""
+
+    def __init__(self, spec: RunSpec):
+        if spec.predictor.name != "none":
+            raise ValueError(f"predictor={spec.predictor.name!r} is not available yet: the "
+                             "learned occupancy predictors land with their own issue; use "
+                             "predictor=none")
+        if spec.backend.name != "geometric":
+            raise ValueError(f"backend={spec.backend.name!r} is not available; use geometric")
+        self.spec = spec
+        self.robot = robot_lib.ur10e()
+        domain = scene_lib.get_domain(spec.domain.name)
+        self.grid = domain.grid()
+        offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
+        self.unknown = np.zeros(self.grid.shape, bool)
+        self.unknown[tuple(slice(o, o + n) for o, n in zip(offset, shape))] = True
+        self.loop = Loop(self.grid, self.robot, loop_config(spec), offset, shape)
+        self._edt = jax.jit(jax.vmap(lambda o: world.distance_field(self.grid, o)))
+
+    def _solvable(self, task: Task) -> np.ndarray:
+        """Does a path exist in G with full knowledge of the obstacles (deterministic budget)?
+
+        Uses the loop's own edge cost with nothing learned yet (so it compiles once for both)
+        and the true occupancy as the known one: every cost is then c_dist or inf.
+        """
+        belief = self.loop.init_belief(task)
+        data = belief.data.replace(known_dist=task.true_dist, z_offset=belief.z,
+                                   kappa_idx=belief.data.kappa_idx[:, :0],
+                                   kappa_valid=belief.data.kappa_valid[:, :0],
+                                   kappa_exact=belief.data.kappa_exact[:, :0])
+        lattice, z_goal = self.loop.lattices(task, belief)
+        cfg = self.loop.config
+        res = search.plan(lattice, self.loop.edge_cost, data, z_goal, eps=cfg.eps,
+                          heuristic_fn=self.loop.heuristic,
+                          pop_batch=cfg.pop_batch, capacity=cfg.capacity,
+                          max_steps=SOLVABLE_STEPS, timeout_s=1e6, path_max=cfg.path_max)
+        return np.asarray(res.status) == search.FOUND
+
+    def task(self, scenes) -> Task:
+        occ = jnp.asarray(scenes.occupancy)
+        known = jnp.asarray(scenes.known_occupancy)
+        return Task(true_dist=self._edt(occ), known_dist=self._edt(known),
+                    unknown=jnp.asarray(self.unknown),
+                    q_start=jnp.asarray(scenes.q_start, jnp.float32),
+                    q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
+
+    def scenes_for(self, indices: list[int]):
+        """The solvable scene of each index: candidates (seed, index, attempt) in order."""
+        chosen = {}
+        attempt = {i: 0 for i in indices}
+        pending = list(indices)
+        while pending:
+            seeds = [scene_seed(self.spec.seed, i, attempt[i]) for i in pending]
+            batch = scene_lib.sample_seeds(self.spec.domain.name, np.asarray(seeds, np.uint32))
+            ok = self._solvable(self.task(batch))
+            still = []
+            for j, i in enumerate(pending):
+                if ok[j]:
+                    chosen[i] = seeds[j]
+                else:
+                    attempt[i] += 1
+                    if attempt[i] >= MAX_ATTEMPTS:
+                        raise RuntimeError(
+                            f"no solvable {self.spec.domain.name} scene for index {i} in "
+                            f"{MAX_ATTEMPTS} candidates: the domain generator or lattice is off")
+                    still.append(i)
+            pending = still
+        seeds = [chosen[i] for i in indices]
+        return seeds, scene_lib.sample_seeds(self.spec.domain.name, np.asarray(seeds, np.uint32))
+
+    def run_batch(self, indices: list[int], progress=None) -> list[dict]:
+        t0 = time.perf_counter()
+        seeds, scenes = self.scenes_for(indices)
+        m = self.loop.run(self.task(scenes), np.asarray(seeds), progress=progress)
+        wall = time.perf_counter() - t0
+        s = self.spec
+        rows = []
+        for j, i in enumerate(indices):
+            rows.append(dict(
+                success=bool(m["success"][j]), num_iters=int(m["num_iters"][j]),
+                plan_s=float(m["plan_s"][j]), exec_s=float(m["exec_s"][j]),
+                pred_s=float(m["pred_s"][j]), total_s=float(m["total_s"][j]),
+                num_contacts=int(m["num_contacts"][j]), path_length=float(m["path_length"][j]),
+                expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
+                scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain.name,
+                planner=s.planner.name, predictor=s.predictor.name, backend=s.backend.name,
+                batch_wall_s=wall))
+        return rows
+
+
+def run_job(spec: RunSpec, progress: bool = True):
+    """Run (or resume) one job; returns the job's full trial table."""
+    store = TrialStore(spec.output_dir, meta=resume_key(spec))
+    done = store.done_indices()
+    todo = [i for i in range(spec.n_scenes) if i not in done]
+    if todo:
+        job = Job(spec)
+        label = f"{spec.domain.name}/{spec.planner.name}+{spec.predictor.name}"
+        with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
+                  unit="scene", disable=not progress) as bar:
+            for k in range(0, len(todo), spec.batch_size):
+                batch = todo[k:k + spec.batch_size]
+                store.append(job.run_batch(
+                    batch, progress=lambda it: bar.set_postfix(iteration=it + 1)))
+                bar.update(len(batch))
+    table = store.read()
+    ok = np.asarray(table.column("success").to_pylist(), bool)
+    print(f"{spec.domain.name} {spec.planner.name}+{spec.predictor.name}: "
+          f"{len(ok)} trials, success {ok.mean():.2f} -> {spec.output_dir}/trials.parquet")
+    return table
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
+def main(cfg: DictConfig) -> None:
+    run_job(to_spec(cfg))
+
+
+if __name__ == "__main__":
+    main()

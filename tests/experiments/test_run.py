@@ -1,0 +1,96 @@
+"""The Hydra runner end to end on the fast `empty` domain: rows, resume, determinism, errors."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pyarrow.parquet as pq
+import pytest
+from hydra import compose, initialize_config_dir
+
+from experiments import run as R
+from experiments.config import CONFIG_DIR, to_spec
+
+ROOT = Path(__file__).resolve().parents[2]
+TIMING = {"plan_s", "exec_s", "pred_s", "total_s", "batch_wall_s"}
+
+
+def spec_for(out, *overrides):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        # a generous wall-clock limit: the determinism checks must not race the 5 s timeout
+        cfg = compose("config", overrides=["~experiment", "domain=empty",
+                                           "loop.plan_timeout_s=120", *overrides])
+    return to_spec(cfg, output_dir=str(out))
+
+
+def rows(path):
+    table = pq.read_table(Path(path) / "trials.parquet").to_pylist()
+    return sorted(table, key=lambda r: r["scene_index"])
+
+
+@pytest.fixture(scope="module")
+def first_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("job")
+    R.run_job(spec_for(out, "n_scenes=3", "batch_size=2"), progress=False)
+    return out
+
+
+def test_a_job_writes_one_row_per_scene(first_run):
+    got = rows(first_run)
+    assert [r["scene_index"] for r in got] == [0, 1, 2]
+    for r in got:
+        assert r["success"] and r["failure"] == "" and r["num_contacts"] == 0
+        assert r["domain"] == "empty" and r["planner"] == "chs" and r["predictor"] == "none"
+        assert r["total_s"] == pytest.approx(r["plan_s"] + r["exec_s"] + r["pred_s"])
+    assert len({r["scene_seed"] for r in got}) == 3
+
+
+def test_rerun_skips_finished_trials_and_results_are_deterministic(first_run, tmp_path):
+    before = rows(first_run)
+    R.run_job(spec_for(first_run, "n_scenes=3", "batch_size=2"), progress=False)
+    assert rows(first_run) == before  # nothing rerun, nothing duplicated
+    R.run_job(spec_for(tmp_path, "n_scenes=3", "batch_size=3"), progress=False)
+    again = rows(tmp_path)
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in TIMING} for r in rs]  # noqa: E731
+    assert strip(again) == strip(before)  # same seed: same rows but the timing columns
+
+
+def test_a_killed_job_resumes_without_losing_or_duplicating(tmp_path):
+    cmd = [sys.executable, "-m", "experiments.run", "~experiment", "domain=empty", "n_scenes=3",
+           "batch_size=1", "loop.plan_timeout_s=120", f"hydra.run.dir={tmp_path}"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    parts = tmp_path / "trials_parts"
+    deadline = time.time() + 400
+    while time.time() < deadline and not (parts.exists() and any(parts.glob("*.parquet"))):
+        time.sleep(0.5)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    n_before = len(list(parts.glob("*.parquet")))
+    assert 1 <= n_before
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=600)
+    got = rows(tmp_path)
+    assert [r["scene_index"] for r in got] == [0, 1, 2]
+
+
+def test_unavailable_predictor_and_bad_override_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="not available yet"):
+        R.Job(spec_for(tmp_path, "predictor=cnn"))
+    proc = subprocess.run([sys.executable, "-m", "experiments.run", "~experiment",
+                           "planner.eps=fast"], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0 and "planner.eps" in proc.stderr
+
+
+@pytest.mark.slow
+def test_submitit_local_runs_a_two_job_sweep(tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    cmd = [sys.executable, "-m", "experiments.run", "-m", "~experiment", "domain=empty",
+           "planner=chs,cmax", "n_scenes=1", "hydra/launcher=submitit_local",
+           f"hydra.sweep.dir={tmp_path}", "hydra.launcher.timeout_min=20"]
+    subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=1200)
+    tables = sorted(tmp_path.rglob("trials.parquet"))
+    assert len(tables) == 2
+    assert {rows(t.parent)[0]["planner"] for t in tables} == {"chs", "cmax"}

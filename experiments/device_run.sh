@@ -15,8 +15,8 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 mkdir -p results/bench results/device
 if [ "$WHAT" = all ] || [ "$WHAT" = bench ]; then
-  timeout 100 python3 -m experiments.bench world --batches 1,1000,100000 2>&1 | tail -12
-  timeout 170 python3 -m experiments.bench plan --scenes 5 --batch 200 --kappas 0,5,15 \
+  timeout 80 python3 -m experiments.bench world --batches 1,1000,100000 2>&1 | tail -12
+  timeout 130 python3 -m experiments.bench plan --scenes 3 --batch 200 --kappas 0,5,15 \
     --pop-batch 256 2>&1 | grep -v "^ " | tail -12
 fi
 if [ "$WHAT" = all ] || [ "$WHAT" = sweep ]; then

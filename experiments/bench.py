@@ -61,7 +61,7 @@ def _write(what: str, record: dict) -> Path:
     return path
 
 
-def bench_world(batches: list[int], domain: str = "pipes") -> Path:
+def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 4096) -> Path:
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(0), 4)
     grid = sc.grid
@@ -77,7 +77,7 @@ def bench_world(batches: list[int], domain: str = "pipes") -> Path:
         rows.append({"batch": b, "edge_tests_per_s": b / t, "edge_test_batch_ms": 1e3 * t})
     scene_rows = []
     for b in batches:
-        b_eff = min(b, 4096)
+        b_eff = min(b, max_scenes)
         t0 = time.perf_counter()
         scene_lib.sample(domain, jax.random.key(1), b_eff)  # compiles for this batch size
         t_first = time.perf_counter() - t0
@@ -195,9 +195,11 @@ def main(argv=None):
     ap.add_argument("--kappas", default="0,5,15")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--pop-batch", type=int, default=256)
+    ap.add_argument("--max-scenes", type=int, default=4096,
+                    help="cap on the scene-generation batch (generation is ~1 scene/s on a CPU)")
     a = ap.parse_args(argv)
     if a.what == "world":
-        bench_world([int(x) for x in a.batches.split(",")], a.domain)
+        bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch)
 

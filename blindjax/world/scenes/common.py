@@ -362,10 +362,11 @@ class Domain:
       label (n_variable,) int32, ok () bool): the obstacles and target, keeping
       `witness_spheres` clear by `clearance` metres. The pipeline adds
       layout["direct_spheres"] (D, 4), the spheres along the straight joint path
-      q_start -> q_goal, so a domain can place obstacles that block it. With
-      `require_blocked`, scenes where that straight path touches no obstacle are resampled
-      (so the task is not solved by the first, straight-line plan). The pipeline prepends `walls` and verifies everything on the
-      voxel grid afterwards.
+      q_start -> q_goal, so a domain can place obstacles that block it.
+    The pipeline prepends `walls` and verifies everything on the voxel grid afterwards; with
+    `require_blocked`, scenes whose straight joint path q_start -> q_goal meets no obstacle
+    are resampled (so the task is not solved by the first, straight-line plan). `counts`
+    documents the domain's obstacle count ranges; `clearance` (m) is kept around the witness.
     """
 
     name: str
@@ -518,16 +519,17 @@ def take_prims(prims: Primitives, idx) -> Primitives:
 
 def select(cands: Primitives, label: jax.Array, ok: jax.Array, group: jax.Array,
            quota: jax.Array, capacity: int, fixed: Primitives | None = None,
-           gap_fixed: float = 0.0, gap_accepted: float | None = 0.0
+           gap_fixed: float = 0.0, gap_accepted: float | None = 0.0,
+           capped: jax.Array | None = None, cap: int = 0,
            ) -> tuple[Primitives, jax.Array, jax.Array]:
     """Accept candidates in order, first come first served (a scan over the K candidates).
 
     cands (K,), ok (K,) bool, group (K,) int32 in [0, G), quota (G,) int32. A candidate is
-    accepted when ok, its group is below quota, and it keeps `gap_fixed` from every valid
-    `fixed` primitive and `gap_accepted` from every accepted one (None: overlaps allowed),
-    tested both ways with `probes`. label (K,) int32 travels with each candidate. Returns
-    (Primitives (capacity,) with valid marking the accepted ones, labels (capacity,),
-    counts (G,)).
+    accepted when ok, its group is below quota, at most `cap` of the `capped` (K,) bool ones
+    are taken, and it keeps `gap_fixed` from every valid `fixed` primitive and `gap_accepted`
+    from every accepted one (None: overlaps allowed), tested both ways with `probes`. label
+    (K,) int32 travels with each candidate. Returns (Primitives (capacity,) with valid marking
+    the accepted ones, labels (capacity,), counts (G,)).
     """
     k = cands.kind.shape[0]
     pr = probes(cands)                                           # (K, 45, 3)
@@ -540,16 +542,18 @@ def select(cands: Primitives, label: jax.Array, ok: jax.Array, group: jax.Array,
     acc0 = acc0.replace(valid=jnp.zeros((capacity,), bool))
     state0 = (acc0, jnp.zeros((capacity, PROBE_UNITS.shape[0], 3), jnp.float32),
               jnp.int32(0), jnp.zeros(quota.shape, jnp.int32),
-              jnp.full((capacity,), label[0], jnp.int32))
+              jnp.full((capacity,), label[0], jnp.int32), jnp.int32(0))
+    capped = jnp.zeros((k,), bool) if capped is None else capped
 
     def one(c):
         return take_prims(cands, jnp.full((1,), c))
 
     def step(state, c):
-        acc, acc_pr, n_acc, counts, acc_label = state
+        acc, acc_pr, n_acc, counts, acc_label, n_capped = state
         cand = one(c)
         g = group[c]
         free = ok[c] & (counts[g] < quota[g]) & (n_acc < capacity)
+        free &= ~capped[c] | (n_capped < cap)
         # fixed set, both ways
         d_fix = jnp.min(signed_distance(fixed, pr[c]))           # candidate probes vs fixed
         d_fix2 = jnp.min(jnp.where(fixed_pr_valid, signed_distance(cand, fixed_pr)[:, 0],
@@ -570,9 +574,10 @@ def select(cands: Primitives, label: jax.Array, ok: jax.Array, group: jax.Array,
         n_acc = n_acc + free.astype(jnp.int32)
         counts = counts.at[g].add(free.astype(jnp.int32))
         acc_label = jnp.where(free, acc_label.at[slot].set(label[c]), acc_label)
-        return (acc, acc_pr, n_acc, counts, acc_label), None
+        n_capped = n_capped + (free & capped[c]).astype(jnp.int32)
+        return (acc, acc_pr, n_acc, counts, acc_label, n_capped), None
 
-    (acc, _, _, counts, acc_label), _ = jax.lax.scan(step, state0, jnp.arange(k))
+    (acc, _, _, counts, acc_label, _), _ = jax.lax.scan(step, state0, jnp.arange(k))
     clean = acc.replace(pose=jnp.where(acc.valid[:, None, None], acc.pose, jnp.eye(4)),
                         size=jnp.where(acc.valid[:, None], acc.size, 0.0))
     return clean, acc_label, counts

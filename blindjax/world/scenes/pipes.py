@@ -185,38 +185,32 @@ def populate(key, layout, spheres, clearance=0.04):
     n_span = jnp.round(SPAN_FRACTION * n).astype(jnp.int32)
     quota = jnp.stack([n_span, n - n_span])
     target = layout["target_prims"]
-    pipe_label = jnp.full((MAX_PIPES,), common.PIPE, jnp.int32)
 
-    def candidates_ok(p0, p1, r):
-        cands = common.segments(CAPSULE, p0, p1, r)
-        length_ok = jnp.linalg.norm(p1 - p0, axis=-1) > 0.08
-        return cands, (common.clearance(cands, spheres) > clearance) & length_ok
-
-    # 1. up to MAX_BLOCKERS pipes through the straight start-goal path (kept clear of the witness)
+    # candidates: first the pipes across the straight start-goal path (at most MAX_BLOCKERS
+    # are taken), then span pipes and others shuffled together
     b0, b1, br, bg, bvalid = _blockers(ks[4], layout["direct_spheres"], spheres,
                                        N_BLOCKER_POINTS)
-    cands, ok = candidates_ok(b0, b1, br)
-    blockers, _, used = common.select(
-        cands, pipe_label[:1].repeat(br.shape[0]), ok & bvalid, bg,
-        jnp.minimum(quota, jnp.array([MAX_BLOCKERS, 1])), MAX_BLOCKERS, fixed=target,
-        gap_fixed=0.01, gap_accepted=0.005)
-    # 2. the rest at random: span pipes and others shuffled together
     s0, s1, sr = _span_pipes(ks[1], N_SPAN_CANDIDATES)
     o0, o1, orad = _other_pipes(ks[2], N_OTHER_CANDIDATES)
     order = jax.random.permutation(ks[3], N_SPAN_CANDIDATES + N_OTHER_CANDIDATES)
-    p0 = jnp.concatenate([s0, o0])[order]
-    p1 = jnp.concatenate([s1, o1])[order]
-    r = jnp.concatenate([sr, orad])[order]
-    group = jnp.concatenate([jnp.zeros(N_SPAN_CANDIDATES, jnp.int32),
-                             jnp.ones(N_OTHER_CANDIDATES, jnp.int32)])[order]
-    cands, ok = candidates_ok(p0, p1, r)
-    rest, _, counts = common.select(
-        cands, pipe_label[:1].repeat(r.shape[0]), ok, group, quota - used,
-        MAX_PIPES - MAX_BLOCKERS, fixed=common.cat(target, blockers), gap_fixed=0.01,
-        gap_accepted=0.005)
-    prims = common.cat(blockers, rest, target)
-    label = jnp.concatenate([pipe_label, jnp.full((target.n,), common.VALVE, jnp.int32)])
-    return prims, label, jnp.all(used + counts == quota)
+    p0 = jnp.concatenate([b0, jnp.concatenate([s0, o0])[order]])
+    p1 = jnp.concatenate([b1, jnp.concatenate([s1, o1])[order]])
+    r = jnp.concatenate([br, jnp.concatenate([sr, orad])[order]])
+    group = jnp.concatenate([bg, jnp.concatenate([jnp.zeros(N_SPAN_CANDIDATES, jnp.int32),
+                                                  jnp.ones(N_OTHER_CANDIDATES, jnp.int32)])[order]])
+    k = r.shape[0]
+    cands = common.segments(CAPSULE, p0, p1, r)
+    length_ok = jnp.linalg.norm(p1 - p0, axis=-1) > 0.08
+    ok = (common.clearance(cands, spheres) > clearance) & length_ok
+    ok &= jnp.concatenate([bvalid, jnp.ones(k - bvalid.shape[0], bool)])
+    pipes, _, counts = common.select(
+        cands, jnp.full((k,), common.PIPE, jnp.int32), ok, group, quota, MAX_PIPES,
+        fixed=target, gap_fixed=0.01, gap_accepted=0.005,
+        capped=jnp.arange(k) < bvalid.shape[0], cap=MAX_BLOCKERS)
+    prims = common.cat(pipes, target)
+    label = jnp.concatenate([jnp.full((MAX_PIPES,), common.PIPE, jnp.int32),
+                             jnp.full((target.n,), common.VALVE, jnp.int32)])
+    return prims, label, jnp.all(counts == quota)
 
 
 def populate_empty(key, layout, spheres, clearance=0.04):

@@ -182,32 +182,20 @@ def populate(key, layout, spheres, clearance=0.04):
     n_obj = jax.random.randint(ks[2], (), MIN_OBJECTS, MAX_OBJECTS + 1)
     fixed = common.cat(target, structure)
     zeros = lambda k: jnp.zeros(k, jnp.int32)
-    # candidates: the first kb under the straight start-goal path (away from the witness),
-    # the others anywhere
+    # candidates: the first kb under the straight start-goal path (away from the witness; at
+    # most MAX_BLOCKERS of them are taken), the others anywhere
     kb = 2 * N_BLOCKER_POINTS
     far = jnp.tile(_far_points(layout["direct_spheres"], spheres, N_BLOCKER_POINTS), (2, 1))
     objs, obj_labels = _object_candidates(ks[3], kb + N_OBJECT_CANDIDATES, structure, far)
     ok = (common.clearance(objs, spheres) > clearance) & _inside(objs)
-
-    def head(x):
-        return x[:kb]
-
-    def tail(x):
-        return x[kb:]
-
-    # 1. up to MAX_BLOCKERS of the first group, 2. the rest at random
-    blockers, blocker_labels, used = common.select(
-        jax.tree.map(head, objs), head(obj_labels), head(ok), zeros(kb),
-        jnp.full((1,), MAX_BLOCKERS), MAX_BLOCKERS, fixed=fixed, gap_fixed=0.002,
-        gap_accepted=0.002)
+    k = kb + N_OBJECT_CANDIDATES
     objects, labels, counts_o = common.select(
-        jax.tree.map(tail, objs), tail(obj_labels), tail(ok), zeros(N_OBJECT_CANDIDATES),
-        n_obj[None] - used, MAX_OBJECTS - MAX_BLOCKERS, fixed=common.cat(fixed, blockers),
-        gap_fixed=0.002, gap_accepted=0.002)
-    prims = common.cat(structure, blockers, objects, target)
+        objs, obj_labels, ok, zeros(k), n_obj[None], MAX_OBJECTS, fixed=fixed,
+        gap_fixed=0.002, gap_accepted=0.002, capped=jnp.arange(k) < kb, cap=MAX_BLOCKERS)
+    prims = common.cat(structure, objects, target)
     label = jnp.concatenate([jnp.full((1 + MAX_PARTITIONS,), common.PARTITION, jnp.int32),
-                             blocker_labels, labels, jnp.full((1,), common.TARGET, jnp.int32)])
-    ok = (counts_p[0] == quota_p[0]) & (used[0] + counts_o[0] == n_obj)
+                             labels, jnp.full((1,), common.TARGET, jnp.int32)])
+    ok = (counts_p[0] == quota_p[0]) & (counts_o[0] == n_obj)
     return prims, label, ok
 
 

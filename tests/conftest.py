@@ -3,6 +3,12 @@
 import os
 
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run, so CI is reproducible (a new example is a
+# code change, not luck).
+settings.register_profile("blindjax", derandomize=True)
+settings.load_profile("blindjax")
 
 # Offscreen MuJoCo rendering through EGL (Mesa on the development machines); must be set before
 # the first `import mujoco`. A machine without EGL still runs everything but the render test.

@@ -92,14 +92,10 @@ def make_executor(grid: VoxelGrid, robot: robot_lib.Robot, config: ExecutionConf
     max_radius = float(jnp.max(robot.sphere_radius))
     n = config.n_samples
 
-    def edge_hits(q0, q1):
-        qs, _ = _samples(q0, q1, n)
-        return qs
-
     def execute(path, n_vertices, true_dist, key):
         n_edges = path.shape[0] - 1
         q0, q1 = path[:-1], path[1:]
-        qs = jax.vmap(edge_hits)(q0, q1)  # (E, T, D)
+        qs = jax.vmap(lambda a, b: _samples(a, b, n)[0])(q0, q1)  # (E, T, D)
         spheres = robot_lib.link_spheres(robot, qs)  # (E, T, S, 4)
         hit = jnp.any(spheres_hit(grid, true_dist, spheres.reshape(n_edges, -1, 4), margin), -1)
         valid = jnp.arange(n_edges) < n_vertices - 1

@@ -12,6 +12,8 @@ from blindjax.errors import as_array
 from blindjax.robot.kinematics import flange_pose, point_jacobian
 from blindjax.robot.model import Robot
 
+HI = jax.lax.Precision.HIGHEST  # TF32 (the GPU default for f32 dots) would cost millimetres
+
 
 def _residual(robot, q, target_pos, target_axis):
     f = flange_pose(robot, q)
@@ -28,10 +30,11 @@ def _dls(robot, q0, target_pos, target_axis, iters, damping):
         # The error a - z is target minus current; dz/dq = w x z = -[z]x Jw.
         z = f[:3, 2]
         skew_z = jnp.array([[0, -z[2], z[1]], [z[2], 0, -z[0]], [-z[1], z[0], 0]])
-        j_axis = -skew_z @ jac[3:]
+        j_axis = -jnp.matmul(skew_z, jac[3:], precision=HI)
         j = jnp.concatenate([jac[:3], 0.3 * j_axis])
         e = e.at[3:].multiply(0.3)
-        dq = j.T @ jnp.linalg.solve(j @ j.T + damping * jnp.eye(6), e)
+        jjt = jnp.matmul(j, j.T, precision=HI)
+        dq = jnp.matmul(j.T, jnp.linalg.solve(jjt + damping * jnp.eye(6), e), precision=HI)
         q = jnp.clip(q + dq, robot.q_min, robot.q_max)
         return q, None
 

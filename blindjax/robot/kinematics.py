@@ -83,7 +83,8 @@ def point_jacobian(robot: Robot, q, link, p_local) -> jnp.ndarray:
     tl = jnp.take_along_axis(
         frames, jnp.broadcast_to(link, frames.shape[:-3])[..., None, None, None], axis=-3
     )[..., 0, :, :]
-    p = jnp.einsum("...ij,...j->...i", tl[..., :3, :3], jnp.asarray(p_local)) + tl[..., :3, 3]
+    p = jnp.einsum("...ij,...j->...i", tl[..., :3, :3], jnp.asarray(p_local),
+                   precision="highest") + tl[..., :3, 3]
     z = frames[..., :6, :3, 2]  # (..., 6, 3)
     o = frames[..., :6, :3, 3]
     lin = jnp.cross(z, p[..., None, :] - o)
@@ -106,7 +107,7 @@ def surface_points(robot: Robot, q):
     frames = link_frames(robot, q)
     p = transform_points(frames, robot.surface_link, robot.surface_local)
     rot = jnp.take(frames, robot.surface_link, axis=-3)[..., :3, :3]
-    n = jnp.einsum("...nij,nj->...ni", rot, robot.surface_normal)
+    n = jnp.einsum("...nij,nj->...ni", rot, robot.surface_normal, precision="highest")
     return p, n
 
 

@@ -184,7 +184,7 @@ def check_primitives(prims: Primitives, name: str = "prims") -> None:
 
 def _local(pose: jax.Array, points: jax.Array) -> jax.Array:
     rot, trans = pose[..., :3, :3], pose[..., :3, 3]
-    return jnp.einsum("...ji,...j->...i", rot, points - trans)
+    return jnp.einsum("...ji,...j->...i", rot, points - trans, precision="highest")
 
 
 def _sdf_capsule(p: jax.Array, size: jax.Array) -> jax.Array:

@@ -232,7 +232,7 @@ def aabb(prims: Primitives) -> tuple[jax.Array, jax.Array]:
     c = prims.pose[..., :3, 3]
     r, h = prims.size[..., 0:1], prims.size[..., 1:2]
     axis = jnp.abs(rot[..., :, 2])
-    ext_box = jnp.einsum("...ij,...j->...i", jnp.abs(rot), prims.size)
+    ext_box = jnp.einsum("...ij,...j->...i", jnp.abs(rot), prims.size, precision="highest")
     ext_capsule = axis * h + r
     ext_cylinder = axis * h + jnp.sqrt(jnp.maximum(1.0 - axis * axis, 0.0)) * r
     kind = prims.kind[..., None]
@@ -263,7 +263,7 @@ def probes(prims: Primitives) -> jax.Array:
     bx = 0.95 * size * u
     local = jnp.where((prims.kind == BOX)[..., None, None], bx, seg)
     rot, trans = prims.pose[..., :3, :3], prims.pose[..., :3, 3]
-    return jnp.einsum("...ij,...pj->...pi", rot, local) + trans[..., None, :]
+    return jnp.einsum("...ij,...pj->...pi", rot, local, precision="highest") + trans[..., None, :]
 
 
 # --------------------------------------------------------------------------------------------

@@ -127,7 +127,7 @@ def _object_candidates(key, k, supports, xy_first=None):
     roll = jnp.select([pose_mode == 1, pose_mode == 2], [lean, jnp.pi / 2], 0.0)
     yaw = jnp.where(pose_mode == 2, _u(ks[9], (k,), -jnp.pi, jnp.pi),
                     _u(ks[9], (k,), -0.15, 0.15))
-    book = common.boxes(centre0, common.rot_z(yaw) @ common.rot_x(roll), book_half)
+    book = common.boxes(centre0, jnp.matmul(common.rot_z(yaw), common.rot_x(roll), precision="highest"), book_half)
     box = common.boxes(centre0, common.rot_z(_u(ks[10], (k,), -0.8, 0.8)),
                        _u(ks[11], (k, 3), 0.03, 0.09))
     # bottles: capsules, upright or lying along a random horizontal direction

@@ -11,6 +11,10 @@ n_scenes: 200      # paper: 200 random problem instances per domain
 batch_size: 200    # one batched loop call per job on a GPU
 planner:
   pop_batch: 256   # a GPU pays off with hundreds of nodes expanded per step and scene
+  # A batched pop advances the frontier about one edge per step, and each step adds up to
+  # pop_batch * 12 nodes: 2^16 slots fill after ~21 steps, short of a 60-100 edge path, so the
+  # table needs 2^19 (~27 MB per scene, ~5.5 GB for 200 scenes).
+  capacity: 524288
 
 hydra:
   mode: MULTIRUN

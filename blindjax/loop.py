@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import blindjax.robot as robot_lib
 from blindjax.planning import chs, costs, search
@@ -125,13 +126,42 @@ def partial_map(free, contact, unknown):
     return jnp.where(unknown, w, 0.0).astype(jnp.float32)
 
 
+def scene_mesh(devices=None) -> Mesh:
+    """A 1-D mesh (axis "scene") over `devices` (default: every local device)."""
+    devices = list(jax.local_devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("scene_mesh needs at least one device")
+    return Mesh(np.asarray(devices), ("scene",))
+
+
+def shard_scenes(tree, mesh: Mesh | None):
+    """Place every array of `tree` with its leading (scene) axis split across `mesh`.
+
+    The jitted stages then run each device's scenes where they lie (XLA partitions the vmapped
+    batch axis); per-scene results do not depend on the placement. None = leave as is.
+    """
+    if mesh is None:
+        return tree
+    spec = NamedSharding(mesh, PartitionSpec("scene"))
+    return jax.tree.map(lambda x: jax.device_put(x, spec), tree)
+
+
+def _pad_scenes(tree, n: int):
+    """Repeat the last scene so that the leading axis has length n."""
+    return jax.tree.map(
+        lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], n - x.shape[0], axis=0)]), tree)
+
+
 class Loop:
     """Builds the jitted stages for one grid, robot and configuration, then runs batches."""
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: LoopConfig,
                  unknown_offset: tuple[int, int, int], unknown_shape: tuple[int, int, int],
-                 predictor: Predictor = no_predictor):
+                 predictor: Predictor = no_predictor, mesh: Mesh | None = None):
+        """mesh: split the scenes of each batch across its devices (`scene_mesh()`); batches
+        are padded to a multiple of the device count. None = the default device only."""
         self.grid, self.robot, self.config = grid, robot, config
+        self.mesh = mesh
         self.offset, self.shape = tuple(unknown_offset), tuple(unknown_shape)
         self.predictor = predictor
         res = config.resolution or default_resolution(robot, grid)
@@ -146,6 +176,7 @@ class Loop:
 
     # -- stages ---------------------------------------------------------------------------
     def init_belief(self, task: Task) -> Belief:
+        """The belief before any contact (split across the mesh like a `place`d task)."""
         b = task.q_start.shape[0]
         data = costs.empty_cost_data(self.grid, self.config.n_kappa, self.config.kappa_capacity,
                                      self.config.max_iters + 1)
@@ -157,7 +188,7 @@ class Loop:
         belief = Belief(z=z, free=zeros, contact=zeros, data=data,
                         n_kappa=jnp.zeros((b,), jnp.int32), n_invalid=jnp.zeros((b,), jnp.int32),
                         estimate=jnp.zeros((b,) + self.grid.shape, jnp.float32))
-        return belief
+        return shard_scenes(belief, self.mesh)
 
     def predict(self, belief: Belief, unknown) -> Belief:
         """Ŵ = predictor(partial map) inside the unknown region."""
@@ -182,7 +213,7 @@ class Loop:
         lo, hi = np.asarray(self.robot.q_min), np.asarray(self.robot.q_max)
         lats = [Lattice.from_limits(q, res, lo, hi) for q in q_cur]
         lattice = jax.tree.map(lambda *x: jnp.stack(x), *lats)
-        return lattice, -z
+        return shard_scenes(lattice, self.mesh), -z
 
     def plan(self, task: Task, belief: Belief, active: np.ndarray):
         lattice, z_goal = self.lattices(task, belief)
@@ -241,6 +272,27 @@ class Loop:
             return_belief: bool = False):
         """Run the loop on B scenes; returns a dict of per-scene metric arrays (numpy), and the
         final Belief too when return_belief is set."""
+        b_in = task.q_start.shape[0]
+        task = self.place(task)
+        b = task.q_start.shape[0]
+        seeds = np.concatenate([seeds, np.repeat(seeds[-1:], b - b_in)])
+        m, belief = self._run(task, seeds, progress)
+        m = {k: v[:b_in] for k, v in m.items()}
+        belief = jax.tree.map(lambda x: x[:b_in], belief)
+        return (m, belief) if return_belief else m
+
+    def place(self, task: Task) -> Task:
+        """The task padded to a multiple of the mesh's devices (repeating its last scene) and
+        split across them; unchanged without a mesh."""
+        if self.mesh is None:
+            return task
+        n_dev = self.mesh.devices.size
+        b = task.q_start.shape[0]
+        fields = {k: getattr(task, k) for k in ("true_dist", "known_dist", "q_start", "q_goal")}
+        fields = _pad_scenes(fields, -(-b // n_dev) * n_dev)
+        return task.replace(**shard_scenes(fields, self.mesh))
+
+    def _run(self, task: Task, seeds: np.ndarray, progress):
         cfg = self.config
         b = task.q_start.shape[0]
         belief = self.init_belief(task)
@@ -250,7 +302,7 @@ class Loop:
                  expansions=np.zeros(b, np.int64), success=np.zeros(b, bool))
         failure = np.array([""] * b, dtype=object)
         active = np.ones(b, bool)
-        keys = jax.vmap(jax.random.key)(jnp.asarray(seeds, jnp.uint32))
+        keys = shard_scenes(jax.vmap(jax.random.key)(jnp.asarray(seeds, jnp.uint32)), self.mesh)
 
         # Move from q_start to the nearest lattice vertex first (a sub-step motion in known
         # free space outside the cabinet).
@@ -306,7 +358,7 @@ class Loop:
         failure[active] = "max_iters"
         m["failure"] = failure
         m["total_s"] = m["plan_s"] + m["exec_s"] + m["pred_s"]
-        return (m, belief) if return_belief else m
+        return m, belief
 
 
 def _z_of_path(path_z, ex):

@@ -20,6 +20,7 @@ defaults:
 seed: 0            # base seed; scene i of a job comes from (seed, i): reruns repeat scenes
 n_scenes: 4        # scenes per job; small so a bare run finishes quickly (table1 uses 200)
 batch_size: 4      # scenes per batched plan-execute loop call (vmapped); raise on a GPU
+devices: null      # split each batch's scenes across this many local devices (null = all)
 loop:
   max_iters: 20        # paper: a trial fails after 20 plan-execute iterations
   plan_timeout_s: 5.0  # paper: 5 s planning timeout per iteration
@@ -35,7 +36,7 @@ hydra:
     chdir: false       # keep the launch directory as cwd; outputs go to output_dir explicitly
     config:
       override_dirname:
-        exclude_keys: [experiment, output_dir]   # the preset is already in the sweep dir name
+        exclude_keys: [experiment, output_dir, devices]   # the preset is already in the sweep dir name
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
   sweep:

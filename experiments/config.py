@@ -108,6 +108,7 @@ class Config:
     seed: int = 0
     n_scenes: int = 4
     batch_size: int = 4
+    devices: Optional[int] = None
     loop: LoopConfig = field(default_factory=LoopConfig)
     output_dir: str = "${hydra:runtime.output_dir}"
 
@@ -194,6 +195,7 @@ class RunSpec:
     seed: int
     n_scenes: int
     batch_size: int
+    devices: int | None  # local devices the scenes of a batch are split across; None = all
     output_dir: str
     loop: LoopSpec
     domain: DomainSpec
@@ -212,6 +214,8 @@ def _validate(spec: RunSpec) -> None:
     _check(spec.seed >= 0, "seed", spec.seed, ">= 0")
     _check(spec.n_scenes >= 1, "n_scenes", spec.n_scenes, ">= 1")
     _check(spec.batch_size >= 1, "batch_size", spec.batch_size, ">= 1")
+    _check(spec.devices is None or spec.devices >= 1, "devices", spec.devices,
+           ">= 1 or null (every local device)")
     _check(lp.max_iters >= 1, "loop.max_iters", lp.max_iters, ">= 1")
     _check(lp.plan_timeout_s > 0, "loop.plan_timeout_s", lp.plan_timeout_s, "> 0")
     _check(p.eps >= 1.0, "planner.eps", p.eps, ">= 1 (WA* weight)")
@@ -282,6 +286,7 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
         seed=int(cfg.seed),
         n_scenes=int(cfg.n_scenes),
         batch_size=int(cfg.batch_size),
+        devices=None if cfg.devices is None else int(cfg.devices),
         output_dir=out,
         loop=_freeze(cfg.loop, LoopSpec, "loop"),
         domain=_freeze(cfg.domain, DomainSpec, "domain"),
@@ -297,9 +302,10 @@ def resume_key(spec: RunSpec) -> dict[str, Any]:
     """The settings a job's trials depend on, for `TrialStore(dir, meta=resume_key(spec))`.
 
     Leaves out what may change when a job is resumed or extended: output_dir, n_scenes (more
-    scenes can be added later) and batch_size (batching does not change a trial's outcome).
+    scenes can be added later), batch_size and devices (batching and placement do not change a
+    trial's outcome).
     """
     key = dataclasses.asdict(spec)
-    for name in ("output_dir", "n_scenes", "batch_size"):
+    for name in ("output_dir", "n_scenes", "batch_size", "devices"):
         del key[name]
     return key

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import time
+import traceback
 
 import hydra
 import jax
@@ -22,7 +23,7 @@ from tqdm import tqdm
 
 import blindjax.robot as robot_lib
 from blindjax import world
-from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.loop import Loop, LoopConfig, Task, scene_mesh
 from blindjax.planning import costs, search
 from blindjax.sim.geometric import ExecutionConfig
 from blindjax.world import scenes as scene_lib
@@ -55,10 +56,21 @@ def loop_config(spec: RunSpec) -> LoopConfig:
                                   settle_s=b.settle_s, contact_noise_m=b.contact_noise_m))
 
 
+def job_mesh(devices: int | None):
+    """The scene mesh over the first `devices` local devices (None = all); None for one."""
+    local = jax.local_devices()
+    n = len(local) if devices is None else devices
+    if n > len(local):
+        raise ValueError(f"config key devices={devices}: only {len(local)} local "
+                         f"{local[0].platform} device(s) here")
+    return None if n == 1 else scene_mesh(local[:n])
+
+
 class Job:
     """The scenes, jitted loop and solvability filter of one job."""
 
-    def __init__(self, spec: RunSpec):
+    def __init__(self, spec: RunSpec, mesh=...):
+        """mesh: the scene mesh to split batches across; default from `spec.devices`."""
         if spec.predictor.name != "none":
             raise ValueError(f"predictor={spec.predictor.name!r} is not available yet: the "
                              "learned occupancy predictors land with their own issue; use "
@@ -72,7 +84,8 @@ class Job:
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
         self.unknown = np.zeros(self.grid.shape, bool)
         self.unknown[tuple(slice(o, o + n) for o, n in zip(offset, shape))] = True
-        self.loop = Loop(self.grid, self.robot, loop_config(spec), offset, shape)
+        self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
+        self.loop = Loop(self.grid, self.robot, loop_config(spec), offset, shape, mesh=self.mesh)
         self._edt = jax.jit(jax.vmap(lambda o: world.distance_field(self.grid, o)))
 
     def _solvable(self, task: Task) -> np.ndarray:
@@ -81,6 +94,8 @@ class Job:
         Uses the loop's own edge cost with nothing learned yet (so it compiles once for both)
         and the true occupancy as the known one: every cost is then c_dist or inf.
         """
+        b = task.q_start.shape[0]
+        task = self.loop.place(task)
         belief = self.loop.init_belief(task)
         data = belief.data.replace(known_dist=task.true_dist, z_offset=belief.z,
                                    kappa_idx=belief.data.kappa_idx[:, :0],
@@ -92,7 +107,7 @@ class Job:
                           heuristic_fn=self.loop.heuristic,
                           pop_batch=cfg.pop_batch, capacity=cfg.capacity,
                           max_steps=SOLVABLE_STEPS, timeout_s=1e6, path_max=cfg.path_max)
-        return np.asarray(res.status) == search.FOUND
+        return (np.asarray(res.status) == search.FOUND)[:b]
 
     def task(self, scenes) -> Task:
         occ = jnp.asarray(scenes.occupancy)
@@ -129,6 +144,7 @@ class Job:
     def run_batch(self, indices: list[int], progress=None) -> list[dict]:
         t0 = time.perf_counter()
         seeds, scenes = self.scenes_for(indices)
+        tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
         m = self.loop.run(self.task(scenes), np.asarray(seeds), progress=progress)
         wall = time.perf_counter() - t0
         s = self.spec
@@ -142,7 +158,7 @@ class Job:
                 expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
                 scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain.name,
                 planner=s.planner.name, predictor=s.predictor.name, backend=s.backend.name,
-                batch_wall_s=wall))
+                batch_wall_s=wall, n_devices=1 if self.mesh is None else self.mesh.devices.size))
         return rows
 
 
@@ -170,7 +186,13 @@ def run_job(spec: RunSpec, progress: bool = True):
 
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
-    run_job(to_spec(cfg))
+    try:
+        run_job(to_spec(cfg))
+    except Exception:
+        # Hydra's multirun re-raises a job's error only after every other job has run: say it
+        # now, so a long sweep does not hide a broken job for hours.
+        traceback.print_exc()
+        raise
 
 
 if __name__ == "__main__":

@@ -51,6 +51,7 @@ SCHEMA = pa.schema([
     ("predictor", pa.string()),
     ("backend", pa.string()),
     ("batch_wall_s", pa.float64()),
+    ("n_devices", pa.int32()),
 ])
 """Columns of the trial table. Times are seconds, cumulative over the trial's iterations."""
 
@@ -65,7 +66,7 @@ _TMP_MARK = ".tmp-"
 
 _INT_RANGE = {pa.int32(): (-(2**31), 2**31 - 1), pa.int64(): (-(2**63), 2**63 - 1)}
 _NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s", "exec_s",
-                "pred_s", "total_s", "path_length", "batch_wall_s"}
+                "pred_s", "total_s", "path_length", "batch_wall_s", "n_devices"}
 
 
 def _check_value(row: int, name: str, typ: pa.DataType, value: Any) -> Any:

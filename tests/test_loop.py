@@ -57,10 +57,10 @@ def task():
     return build_task()
 
 
-def make_loop(planner="chs", max_iters=6):
+def make_loop(planner="chs", max_iters=6, mesh=None):
     cfg = LoopConfig(max_iters=max_iters, plan_timeout_s=120.0, eps=3.0, capacity=2 ** 15,
                      cost=CostConfig(planner=planner))
-    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE)
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, mesh=mesh)
 
 
 def sub(task, idx):
@@ -100,3 +100,50 @@ def test_a_planner_that_cannot_succeed_stops_at_max_iters(task):
     assert not m["success"][0]
     assert m["failure"][0] == "max_iters" and m["num_iters"][0] == 1
     assert m["num_contacts"][0] == 1
+
+
+SHARDED_CHECK = """
+import json, sys
+import jax, numpy as np
+sys.path.insert(0, {tests!r})
+from test_loop import build_task, make_loop
+from blindjax.loop import scene_mesh
+assert jax.device_count() == 4, jax.devices()
+task = build_task()
+out = {{}}
+for name, mesh in (("plain", None), ("sharded", scene_mesh())):
+    m, belief = make_loop("chs", mesh=mesh).run(task, np.array([7, 8, 9]), return_belief=True)
+    out[name] = {{k: np.asarray(v).tolist() for k, v in m.items()
+                 if k not in ("plan_s", "pred_s", "total_s")}}
+    out[name]["z"] = np.asarray(belief.z).tolist()
+    out[name]["n_kappa"] = np.asarray(belief.n_kappa).tolist()
+    out[name]["sharded"] = len(belief.z.sharding.device_set)
+print("RESULT" + json.dumps(out))
+"""
+
+
+@pytest.mark.slow
+def test_scenes_split_across_four_devices_give_the_same_trials():
+    """3 scenes on 4 (host) devices: padded to 4, split one per device, same per-scene outcome
+    as the single-device run (a fresh process: the device count is fixed at jax's start)."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4",
+               JAX_PLATFORMS="cpu")
+    code = SHARDED_CHECK.format(tests=str(Path(__file__).parent))
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                          timeout=1200)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.split("RESULT", 1)[1])
+    plain, sharded = out["plain"], out["sharded"]
+    assert plain.pop("sharded") == 1 and sharded.pop("sharded") == 4
+    assert plain["success"] == [True, True, False]  # the scenes are not trivial
+    for k in plain:
+        if k in ("exec_s", "path_length"):
+            np.testing.assert_allclose(sharded[k], plain[k], rtol=1e-6, err_msg=k)
+        else:
+            assert sharded[k] == plain[k], k

@@ -38,7 +38,7 @@ def error_text(exc: BaseException) -> str:
 def test_defaults():
     spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
     assert spec == C.RunSpec(
-        seed=0, n_scenes=2, batch_size=2, output_dir="out",
+        seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out",
         loop=C.LoopSpec(max_iters=20, plan_timeout_s=5.0),
         domain=C.DomainSpec("pipes"),
         planner=C.PlannerSpec(name="chs", eps=2.0, alpha=10.0, beta=1.0, cmax_delta=3,
@@ -139,7 +139,7 @@ def test_added_key_and_bad_ranges_are_caught_by_to_spec():
     with pytest.raises(ValueError, match="unknown config key planner.gamma"):
         C.to_spec(compose_conf(["+planner.gamma=1"]), output_dir="o")
     for override, key in [("planner.eps=0.5", "planner.eps"), ("n_scenes=0", "n_scenes"),
-                          ("batch_size=0", "batch_size"),
+                          ("batch_size=0", "batch_size"), ("devices=0", "devices"),
                           ("planner.occupied_threshold=1.5", "planner.occupied_threshold"),
                           ("backend.joint_speed=0", "backend.joint_speed"),
                           ("loop.plan_timeout_s=inf", "loop.plan_timeout_s")]:
@@ -202,7 +202,7 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
 
 def test_resume_key_ignores_what_may_change_on_resume():
     a = C.to_spec(compose_conf(["n_scenes=4", "batch_size=2"]), output_dir="a")
-    b = C.to_spec(compose_conf(["n_scenes=200", "batch_size=50"]), output_dir="b")
+    b = C.to_spec(compose_conf(["n_scenes=200", "batch_size=50", "devices=1"]), output_dir="b")
     c = C.to_spec(compose_conf(["planner.eps=3"]), output_dir="a")
     assert C.resume_key(a) == C.resume_key(b) != C.resume_key(c)
     assert C.resume_key(a)["planner"]["name"] == "chs" and "output_dir" not in C.resume_key(a)

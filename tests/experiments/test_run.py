@@ -7,6 +7,7 @@ import sys
 import time
 from pathlib import Path
 
+import jax
 import pyarrow.parquet as pq
 import pytest
 from hydra import compose, initialize_config_dir
@@ -15,7 +16,7 @@ from experiments import run as R
 from experiments.config import CONFIG_DIR, to_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-TIMING = {"plan_s", "exec_s", "pred_s", "total_s", "batch_wall_s"}
+TIMING = {"plan_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices"}
 
 
 def spec_for(out, *overrides):
@@ -94,3 +95,10 @@ def test_submitit_local_runs_a_two_job_sweep(tmp_path):
     tables = sorted(tmp_path.rglob("trials.parquet"))
     assert len(tables) == 2
     assert {rows(t.parent)[0]["planner"] for t in tables} == {"chs", "cmax"}
+
+
+def test_devices_beyond_the_local_count_is_a_clear_error():
+    n = len(jax.local_devices())
+    assert R.job_mesh(1) is None
+    with pytest.raises(ValueError, match=f"devices={n + 1}: only {n} local"):
+        R.job_mesh(n + 1)

@@ -20,7 +20,7 @@ def trial(i, **changes):
         "path_length": 1.0 + i, "expansions": 100 * i,
         "failure": "" if i % 3 != 0 else "max_iters", "scene_seed": 1000 + i, "scene_index": i,
         "domain": "pipes", "planner": "chs", "predictor": "none", "backend": "geometric",
-        "batch_wall_s": 2.5,
+        "batch_wall_s": 2.5, "n_devices": 1,
     }
     row.update(changes)
     return row

@@ -47,7 +47,7 @@ def rows_of(variant, backend="geometric", seed_offset=0):
             "expansions": 1000, "failure": "" if succ else "max_iters",
             "scene_seed": seed_offset + i, "scene_index": i, "domain": domain,
             "planner": planner, "predictor": predictor, "backend": backend,
-            "batch_wall_s": 1.0,
+            "batch_wall_s": 1.0, "n_devices": 1,
         })
     return out
 

@@ -51,13 +51,14 @@ def _timed(fn, *args, repeats=5):
     return float(np.median(times))
 
 
-def _write(what: str, record: dict) -> Path:
+def _write(what: str, record: dict, echo: bool = True) -> Path:
     record = dict(record, device=device_name(), jax=jax.__version__,
                   backend=jax.default_backend(), date=time.strftime("%Y-%m-%d %H:%M:%S"))
     OUT.mkdir(parents=True, exist_ok=True)
     path = OUT / f"{what}_{_slug(device_name())}.json"
     path.write_text(json.dumps(record, indent=2) + "\n")
-    print(json.dumps(record, indent=2))
+    if echo:
+        print(json.dumps(record, indent=2))
     return path
 
 
@@ -75,17 +76,19 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
         fn = jax.jit(lambda a, c: world.edge_collision(grid, dist, robot, a, c, n_samples=n))
         t = _timed(fn, jnp.asarray(q0, jnp.float32), jnp.asarray(q1, jnp.float32))
         rows.append({"batch": b, "edge_tests_per_s": b / t, "edge_test_batch_ms": 1e3 * t})
+        print(rows[-1], flush=True)
     scene_rows = []
     for b in batches:
         b_eff = min(b, max_scenes)
         t0 = time.perf_counter()
-        scene_lib.sample(domain, jax.random.key(1), b_eff)  # compiles for this batch size
+        scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=b_eff)  # compiles
         t_first = time.perf_counter() - t0
         t0 = time.perf_counter()
-        out = scene_lib.sample(domain, jax.random.key(2), b_eff)
+        out = scene_lib.sample(domain, jax.random.key(2), b_eff, batch_size=b_eff)
         jax.block_until_ready(out.occupancy)
         t = time.perf_counter() - t0
         scene_rows.append({"batch": b_eff, "scenes_per_s": b_eff / t, "first_call_s": t_first})
+        print(scene_rows[-1], flush=True)
     return _write("world", {"edge_samples": n, "spheres": int(robot.num_spheres),
                             "grid_shape": list(grid.shape), "edge_tests": rows,
                             "scene_generation": scene_rows, "domain": domain})
@@ -126,7 +129,7 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData
 
 
 def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipes",
-               pop_batch: int = 256) -> Path:
+               pop_batch: int = 256, capacity: int = 2 ** 19) -> Path:
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
@@ -137,7 +140,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     task = Task(true_dist=edt(jnp.asarray(sc.occupancy)), known_dist=edt(jnp.asarray(sc.known_occupancy)),
                 unknown=jnp.asarray(unknown), q_start=jnp.asarray(sc.q_start, jnp.float32),
                 q_goal=jnp.asarray(sc.q_goal, jnp.float32))
-    cfg = LoopConfig(pop_batch=pop_batch)
+    cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity)
     loop = Loop(grid, robot, cfg, sc.unknown_offset, sc.unknown_shape)
     belief = loop.init_belief(task)
     lattice, z_goal = loop.lattices(task, belief)
@@ -179,11 +182,15 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
                         "timeout_fraction": float(np.mean(st == search.TIMEOUT)),
                         "expansions_median": float(np.median(np.asarray(rb.expansions)))}})
         print(results[-1], flush=True)
-    return _write(f"plan_{domain}", {
-        "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch, "capacity": cfg.capacity,
-        "resolution_rad": loop.resolution.tolist(), "timeout_s": cfg.plan_timeout_s,
-        "note": "time per plan call from q_start with the given CHS hypothesis sets; "
-                "batched = one call for `batch` scenes", "results": results})
+        # Written after every kappa, so a run cut short still leaves what it measured.
+        path = _write(f"plan_{domain}", {
+            "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
+            "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
+            "timeout_s": cfg.plan_timeout_s,
+            "note": "time per plan call from q_start with the given CHS hypothesis sets; "
+                    "batched = one call for `batch` scenes", "results": results},
+            echo=n_k == kappas[-1])
+    return path
 
 
 def main(argv=None):
@@ -195,13 +202,16 @@ def main(argv=None):
     ap.add_argument("--kappas", default="0,5,15")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--pop-batch", type=int, default=256)
+    ap.add_argument("--capacity", type=int, default=2 ** 19,
+                    help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
     ap.add_argument("--max-scenes", type=int, default=4096,
                     help="cap on the scene-generation batch (generation is ~1 scene/s on a CPU)")
     a = ap.parse_args(argv)
     if a.what == "world":
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes)
     else:
-        bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch)
+        bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
+                   a.capacity)
 
 
 if __name__ == "__main__":

@@ -114,7 +114,7 @@ def witness_spheres(robot, q: jax.Array, first_link: int = 3) -> jax.Array:
 
 def _chain_ok(robot, q, eps, eas, seed, lever):
     dq = jnp.abs(q[1:] - q[:-1])
-    travel = jnp.max(dq @ lever, axis=-1)                       # (m - 1,) bound per edge
+    travel = jnp.max(jnp.matmul(dq, lever, precision="highest"), axis=-1)                       # (m - 1,) bound per edge
     samples_needed = jnp.ceil(2.0 * travel / common.CABINET.voxel_size)
     same_branch = (jnp.sign(q[-1, 2]) == jnp.sign(seed[2])) & (jnp.sign(q[-1, 4]) ==
                                                                 jnp.sign(seed[4]))
@@ -258,7 +258,22 @@ def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0) -> dict[
 def _verify_batch(batch_size: int) -> int:
     """Scenes per step of the distance-field map: its O(N^2) line passes hold about 50 MB per
     scene, so keep a few on a CPU and more on an accelerator."""
-    return max(1, min(batch_size, 4 if jax.default_backend() == "cpu" else 32))
+    return max(1, min(batch_size, 4 if jax.default_backend() == "cpu" else 128))
+
+
+def default_batch_size() -> int:
+    """Scenes per jitted generator call: 64 on a CPU, 1024 on an accelerator (a GPU only fills
+    up with hundreds of scenes at once)."""
+    return 64 if jax.default_backend() == "cpu" else 1024
+
+
+def _check_batch_size(batch_size) -> int:
+    if batch_size is None:
+        return default_batch_size()
+    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or (
+            batch_size < 1):
+        raise ValueError(f"batch_size must be a positive integer or None, got {batch_size!r}")
+    return int(batch_size)
 
 
 def _check_n(n) -> int:
@@ -278,7 +293,7 @@ def _seeds_from_key(key, n: int) -> np.ndarray:
     return np.asarray(bits, np.uint32)
 
 
-def sample_seeds(domain: str, seeds, *, batch_size: int = 64, max_attempts: int = 32,
+def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attempts: int = 32,
                  verbose: bool = False, stats: dict | None = None) -> common.Scenes:
     """Scenes for explicit per-scene seeds (n,) uint32 (what `sample` draws from its key).
 
@@ -291,9 +306,7 @@ def sample_seeds(domain: str, seeds, *, batch_size: int = 64, max_attempts: int 
         raise ValueError(f"seeds must be a non-empty 1-D array, got shape {seeds.shape}")
     if not np.issubdtype(seeds.dtype, np.integer) or (seeds < 0).any() or (seeds >= 2**32).any():
         raise ValueError("seeds must be integers in [0, 2**32)")
-    if isinstance(batch_size, bool) or not isinstance(batch_size, (int, np.integer)) or (
-            batch_size < 1):
-        raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+    batch_size = _check_batch_size(batch_size)
     seeds = seeds.astype(np.uint32)
     n = len(seeds)
     # power-of-two batch buckets of at least MIN_BATCH (one compilation each); a small request
@@ -369,12 +382,12 @@ def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:
     )
 
 
-def sample(domain: str, key, n: int, *, batch_size: int = 64) -> common.Scenes:
+def sample(domain: str, key, n: int, *, batch_size: int | None = None) -> common.Scenes:
     """n scenes of `domain` ("pipes", "shelf", ... see `domain_names()`) from a PRNG key.
 
     The same key gives the same scenes. Scene i is generated from `seeds[i]` alone
     (`sample_one(domain, scenes.seeds[i])` reproduces it). `batch_size` scenes are generated
-    per jitted call (one compilation per domain and batch size).
+    per jitted call (one compilation per domain and batch size; None = `default_batch_size()`).
     """
     common.get_domain(domain)
     n = _check_n(n)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 from flax import struct
 
 import blindjax.robot as robot_lib
-from blindjax.world import VoxelGrid, spheres_hit, swept_margin
+from blindjax.world import VoxelGrid, spheres_hit, spheres_hit_fields, swept_margin
 
 PLANNERS = ("chs", "cmax", "wunknown")
 # Ŵ levels: c_W(e) is the largest level exceeded by some voxel of S(e) (max occupancy over S(e),
@@ -66,7 +66,8 @@ class CostData:
     """Per-scene inputs of the edge cost (add a leading batch axis to vmap over scenes).
 
     known_dist: (X, Y, Z) distance field of the known occupancy (cabinet walls).
-    level_dist: (L, X, Y, Z) distance fields of {Ŵ > level_l} for OCCUPANCY_LEVELS.
+    level_dist: (X, Y, Z, L) distance fields of {Ŵ > level_l} for OCCUPANCY_LEVELS, channels
+      last (one lookup reads every level of a voxel).
     kappa_idx: (H, K, 3) int32 CHS voxels; kappa_valid: (H, K) bool; kappa_exact: (H,) bool
       (False when a set was subsampled to K voxels: it then never drives P to 0).
     invalid_z: (E, D) int32 lattice vertices (absolute: z of the trial's first lattice) of
@@ -169,8 +170,7 @@ def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
                                data.invalid_valid, config.cmax_delta)
             penalty += config.cmax_penalty * jnp.where(jnp.isinf(pen), 0.0, pen)
         if config.beta > 0 or config.planner == "wunknown":
-            hits = jax.vmap(lambda d: jnp.any(spheres_hit(grid, d, flat, margin), axis=-1),
-                            out_axes=-1)(data.level_dist)  # (M, L)
+            hits = jnp.any(spheres_hit_fields(grid, data.level_dist, flat, margin), axis=-2)
             c_w = jnp.max(jnp.where(hits, levels, 0.0), axis=-1)
             penalty += config.beta * c_w
             if config.planner == "wunknown":
@@ -200,7 +200,7 @@ def empty_cost_data(grid: VoxelGrid, n_kappa: int, kappa_capacity: int, n_invali
     far = jnp.full(grid.shape, 1e3, jnp.float32)
     return CostData(
         known_dist=far,
-        level_dist=jnp.broadcast_to(far, (len(OCCUPANCY_LEVELS),) + grid.shape),
+        level_dist=jnp.broadcast_to(far[..., None], grid.shape + (len(OCCUPANCY_LEVELS),)),
         kappa_idx=jnp.zeros((n_kappa, kappa_capacity, 3), jnp.int32),
         kappa_valid=jnp.zeros((n_kappa, kappa_capacity), bool),
         kappa_exact=jnp.ones((n_kappa,), bool),
@@ -212,9 +212,9 @@ def empty_cost_data(grid: VoxelGrid, n_kappa: int, kappa_capacity: int, n_invali
 
 
 def level_distance_fields(grid: VoxelGrid, occupancy_estimate, distance_fn) -> jax.Array:
-    """(L, X, Y, Z) distance fields of {Ŵ > level} for each OCCUPANCY_LEVELS entry."""
+    """(X, Y, Z, L) distance fields of {Ŵ > level} for each OCCUPANCY_LEVELS entry."""
     masks = occupancy_estimate[None] > jnp.asarray(OCCUPANCY_LEVELS)[:, None, None, None]
-    return jax.vmap(lambda m: distance_fn(grid, m))(masks)
+    return jnp.moveaxis(jax.vmap(lambda m: distance_fn(grid, m))(masks), 0, -1)
 
 
 __all__ = [

@@ -25,6 +25,7 @@ from blindjax.world.swept import (
     sphere_count,
     sphere_voxels,
     spheres_hit,
+    spheres_hit_fields,
     swept_count,
     swept_margin,
     swept_volume,
@@ -34,6 +35,7 @@ __all__ = [
     "BOX", "CAPSULE", "CYLINDER", "NO_OBSTACLE", "VOXEL_SIZE", "Primitives", "VoxelGrid", "box",
     "capsule", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
     "edge_collision", "empty", "lever_arms", "n_samples", "pad", "rasterize", "robot_voxels",
-    "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "squared_index_distance",
+    "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "spheres_hit_fields",
+    "squared_index_distance",
     "swept_count", "swept_margin", "swept_volume",
 ]

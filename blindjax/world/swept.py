@@ -98,10 +98,13 @@ def sphere_voxels(grid: VoxelGrid, spheres, margin: float = 0.0,
 
 @functools.partial(jax.jit, static_argnames=("margin",))
 def _hit(grid: VoxelGrid, dist_field: jax.Array, spheres: jax.Array, margin: float) -> jax.Array:
+    """dist_field (X, Y, Z) -> (..., S); stacked fields (X, Y, Z, C) -> (..., S, C)."""
     g, reach2 = _reach(grid, spheres, margin)
     inside = grid.clip(g)
     e = dist_field[inside[..., 0], inside[..., 1], inside[..., 2]] / jnp.float32(grid.voxel_size)
     outside2 = jnp.sum(jnp.square((g - inside).astype(jnp.float32)), axis=-1)
+    if dist_field.ndim == 4:
+        outside2, reach2 = outside2[..., None], reach2[..., None]
     return jnp.round(e * e) + outside2 <= reach2
 
 
@@ -114,6 +117,19 @@ def spheres_hit(grid: VoxelGrid, dist_field, spheres, margin: float = 0.0) -> ja
     """
     spheres = _check_spheres("spheres", spheres)
     return _hit(grid, _check_field(grid, dist_field), spheres, float(margin))
+
+
+def spheres_hit_fields(grid: VoxelGrid, dist_fields, spheres, margin: float = 0.0) -> jax.Array:
+    """bool (..., S, C): `spheres_hit` against C distance fields stacked channels-last.
+
+    dist_fields: (X, Y, Z, C). One lookup reads a voxel's C distances together, which is what
+    makes testing against several fields at once (the Ŵ levels) cheaper than C separate tests.
+    """
+    spheres = _check_spheres("spheres", spheres)
+    if np.ndim(dist_fields) != 4 or tuple(np.shape(dist_fields)[:3]) != tuple(grid.shape):
+        raise ValueError(f"dist_fields must have shape {grid.shape} + (C,), got "
+                         f"{np.shape(dist_fields)}")
+    return _hit(grid, jnp.asarray(dist_fields, jnp.float32), spheres, float(margin))
 
 
 def _check_field(grid: VoxelGrid, dist_field) -> jax.Array:

@@ -15,6 +15,7 @@ from blindjax.world import (
     sphere_count,
     sphere_voxels,
     spheres_hit,
+    spheres_hit_fields,
     swept_count,
     swept_volume,
 )
@@ -111,6 +112,22 @@ def test_spheres_hit_exact_inside_sound_outside():
     far = np.array([[3.0, 3.0, 3.0, 0.05]], np.float32)
     assert not np.asarray(spheres_hit(SMALL, distance_field(SMALL, np.ones(SMALL.shape, bool)),
                                       far)).any()
+
+
+def test_spheres_hit_fields_matches_the_dense_voxel_sets_of_each_field():
+    rng = np.random.default_rng(5)
+    occs = [rng.random(SMALL.shape) < p for p in (0.002, 0.006, 0.02)]
+    fields = jnp.stack([distance_field(SMALL, o) for o in occs], axis=-1)
+    lo = np.asarray(SMALL.origin)
+    hi = lo + np.asarray(SMALL.shape) * SMALL.voxel_size
+    spheres = _random_spheres(rng, 150, lo + 1e-3, hi - 1e-3)
+    got = np.asarray(spheres_hit_fields(SMALL, fields, spheres, 0.005))
+    each = np.asarray(sphere_voxels(SMALL, spheres[:, None], 0.005))
+    truth = np.stack([(each & o).any(axis=(1, 2, 3)) for o in occs], axis=-1)
+    assert got.shape == (150, 3) and 10 < truth.sum() < truth.size - 10
+    np.testing.assert_array_equal(got, truth)
+    with pytest.raises(ValueError, match="dist_fields must have shape"):
+        spheres_hit_fields(SMALL, fields[..., 0], spheres)
 
 
 def test_sphere_count_matches_dense():

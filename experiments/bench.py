@@ -26,6 +26,7 @@ from blindjax import world
 from blindjax.loop import Loop, LoopConfig, Task
 from blindjax.planning import chs, costs, search
 from blindjax.world import scenes as scene_lib
+from blindjax.world.scenes import generate
 
 OUT = Path("results/bench")
 
@@ -81,13 +82,15 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
     for b in batches:
         b_eff = min(b, max_scenes)
         t0 = time.perf_counter()
-        scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=b_eff)  # compiles
+        per_call = min(b_eff, generate.default_batch_size())
+        scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=per_call)  # compiles
         t_first = time.perf_counter() - t0
         t0 = time.perf_counter()
-        out = scene_lib.sample(domain, jax.random.key(2), b_eff, batch_size=b_eff)
+        out = scene_lib.sample(domain, jax.random.key(2), b_eff, batch_size=per_call)
         jax.block_until_ready(out.occupancy)
         t = time.perf_counter() - t0
-        scene_rows.append({"batch": b_eff, "scenes_per_s": b_eff / t, "first_call_s": t_first})
+        scene_rows.append({"batch": b_eff, "scenes_per_call": per_call, "scenes_per_s": b_eff / t,
+                           "first_call_s": t_first})
         print(scene_rows[-1], flush=True)
     return _write("world", {"edge_samples": n, "spheres": int(robot.num_spheres),
                             "grid_shape": list(grid.shape), "edge_tests": rows,

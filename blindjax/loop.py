@@ -268,10 +268,15 @@ class Loop:
         return new
 
     # -- the loop -------------------------------------------------------------------------
-    def run(self, task: Task, seeds: np.ndarray, progress: Callable[[int], None] | None = None,
-            return_belief: bool = False):
+    def run(self, task: Task, seeds: np.ndarray,
+            progress: Callable[[int, dict], None] | None = None, return_belief: bool = False):
         """Run the loop on B scenes; returns a dict of per-scene metric arrays (numpy), and the
-        final Belief too when return_belief is set."""
+        final Belief too when return_belief is set.
+
+        progress(iteration, stats) is called after every iteration; stats: `active` (scenes
+        that entered it), `plan_s` (the batched plan's wall time), `plan_failed` (scenes whose
+        search timed out, filled its table or proved no path) and `iter_s` (its wall time).
+        """
         b_in = task.q_start.shape[0]
         task = self.place(task)
         b = task.q_start.shape[0]
@@ -321,7 +326,8 @@ class Loop:
         for it in range(cfg.max_iters):
             if not active.any():
                 break
-            t = time.perf_counter()
+            t = t_iter = time.perf_counter()
+            n_active = int(active.sum())
             belief = self.predict(belief, unknown)
             jax.block_until_ready(belief.estimate)
             dt = time.perf_counter() - t
@@ -329,7 +335,8 @@ class Loop:
                 m["pred_s"][active] += dt / active.sum()
             result = self.plan(task, belief, active)
             status = np.asarray(result.status)
-            m["plan_s"][active] += float(np.max(np.asarray(result.wall_s)[active])) / active.sum()
+            plan_wall = float(np.max(np.asarray(result.wall_s)[active]))
+            m["plan_s"][active] += plan_wall / active.sum()
             m["expansions"][active] += np.asarray(result.expansions)[active]
             m["num_iters"][active] += 1
             found = active & (status == search.FOUND)
@@ -338,7 +345,10 @@ class Loop:
                 hit = active & (status == code)
                 failure[hit] = name
                 active &= ~hit
+            stats = {"active": n_active, "plan_s": plan_wall,
+                     "plan_failed": n_active - int(found.sum())}
             if not found.any():
+                _report(progress, it, stats, t_iter)
                 continue
             q_path, n_vert = self.paths(task, belief, result)
             it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
@@ -353,12 +363,16 @@ class Loop:
             belief = self._update(belief, ex, result.path, it_keys, found_j & ~jnp.asarray(reached),
                                   jnp.broadcast_to(unknown, (b,) + unknown.shape))
             active &= ~reached
-            if progress is not None:
-                progress(it)
+            _report(progress, it, stats, t_iter)
         failure[active] = "max_iters"
         m["failure"] = failure
         m["total_s"] = m["plan_s"] + m["exec_s"] + m["pred_s"]
         return m, belief
+
+
+def _report(progress, it: int, stats: dict, t_iter: float) -> None:
+    if progress is not None:
+        progress(it, dict(stats, iter_s=time.perf_counter() - t_iter))
 
 
 def _z_of_path(path_z, ex):

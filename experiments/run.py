@@ -174,8 +174,9 @@ def run_job(spec: RunSpec, progress: bool = True):
                   unit="scene", disable=not progress) as bar:
             for k in range(0, len(todo), spec.batch_size):
                 batch = todo[k:k + spec.batch_size]
-                store.append(job.run_batch(
-                    batch, progress=lambda it: bar.set_postfix(iteration=it + 1)))
+                store.append(job.run_batch(batch, progress=lambda it, st: bar.set_postfix(
+                    iteration=it + 1, active=st["active"], plan_s=f"{st['plan_s']:.2f}",
+                    plan_failed=st["plan_failed"])))
                 bar.update(len(batch))
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)

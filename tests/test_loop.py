@@ -147,3 +147,12 @@ def test_scenes_split_across_four_devices_give_the_same_trials():
             np.testing.assert_allclose(sharded[k], plain[k], rtol=1e-6, err_msg=k)
         else:
             assert sharded[k] == plain[k], k
+
+
+def test_progress_reports_every_iteration(task):
+    calls = []
+    m = make_loop("chs", max_iters=3).run(sub(task, slice(0, 2)), np.array([7, 8]),
+                                          progress=lambda it, st: calls.append((it, st)))
+    assert [it for it, _ in calls] == list(range(int(m["num_iters"].max())))
+    assert calls[0][1]["active"] == 2 and calls[0][1]["plan_failed"] == 0
+    assert all(st["plan_s"] > 0 and st["iter_s"] >= st["plan_s"] for _, st in calls)

@@ -277,8 +277,9 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
         ax.set_xticks(x, [label(*r) for r in rows], rotation=30, ha="right")
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("Mean time per trial (s)")
-    axes[0][-1].legend(loc="upper right", fontsize=8)
-    fig.tight_layout()
+    handles, labels = axes[0][-1].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 0.94))  # the legend sits above the panels, clear of bars
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)

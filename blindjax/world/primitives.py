@@ -55,15 +55,17 @@ def _nonnegative(name: str, arr: np.ndarray) -> None:
         raise ValueError(f"{name} must be >= 0, got {arr[i]} at index {i}")
 
 
-def _frame_from_z(axis: np.ndarray) -> np.ndarray:
-    """(N, 3) unit axes -> (N, 3, 3) rotations whose third column is the axis (Duff et al.)."""
-    x, y, z = axis[:, 0], axis[:, 1], axis[:, 2]
-    sign = np.where(z >= 0.0, 1.0, -1.0)
+def frame_from_z(axis, xp=jnp):
+    """(..., 3) unit axes -> (..., 3, 3) rotations whose third column is the axis (Duff et al.).
+
+    xp: the array module, jax.numpy (traceable) or numpy (float64 constructors)."""
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    sign = xp.where(z >= 0.0, 1.0, -1.0)
     a = -1.0 / (sign + z)
     b = x * y * a
-    e1 = np.stack([1.0 + sign * x * x * a, sign * b, -sign * x], axis=-1)
-    e2 = np.stack([b, sign + y * y * a, -y], axis=-1)
-    return np.stack([e1, e2, axis], axis=-1)
+    e1 = xp.stack([1.0 + sign * x * x * a, sign * b, -sign * x], axis=-1)
+    e2 = xp.stack([b, sign + y * y * a, -y], axis=-1)
+    return xp.stack([e1, e2, axis], axis=-1)
 
 
 def _pose(rotation: np.ndarray, center: np.ndarray) -> np.ndarray:
@@ -101,7 +103,7 @@ def _segment(kind: int, p0, p1, radius) -> Primitives:
     axis = np.where(length[:, None] > 0.0, delta / np.maximum(length, 1e-300)[:, None],
                     np.array([0.0, 0.0, 1.0]))
     size = np.stack([radius, 0.5 * length, np.zeros_like(radius)], axis=-1)
-    return _make(kind, _pose(_frame_from_z(axis), 0.5 * (p0 + p1)), size)
+    return _make(kind, _pose(frame_from_z(axis, np), 0.5 * (p0 + p1)), size)
 
 
 def capsule(p0, p1, radius) -> Primitives:

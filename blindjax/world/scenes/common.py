@@ -30,6 +30,7 @@ from blindjax.world import (
     concat,
     signed_distance,
 )
+from blindjax.world.primitives import frame_from_z
 
 # --------------------------------------------------------------------------------------------
 # Labels
@@ -147,17 +148,6 @@ def opening(cab: Cabinet = CABINET, face_frame: bool = True) -> tuple[np.ndarray
 
 # --------------------------------------------------------------------------------------------
 # Traceable primitive builders (the world module's constructors are host-side numpy)
-
-
-def frame_from_z(axis: jax.Array) -> jax.Array:
-    """(..., 3) unit axes -> (..., 3, 3) rotations whose third column is the axis (Duff et al.)."""
-    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
-    sign = jnp.where(z >= 0.0, 1.0, -1.0)
-    a = -1.0 / (sign + z)
-    b = x * y * a
-    e1 = jnp.stack([1.0 + sign * x * x * a, sign * b, -sign * x], axis=-1)
-    e2 = jnp.stack([b, sign + y * y * a, -y], axis=-1)
-    return jnp.stack([e1, e2, axis], axis=-1)
 
 
 def make_pose(rot: jax.Array, centre: jax.Array) -> jax.Array:

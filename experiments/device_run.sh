@@ -8,6 +8,8 @@
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
+# BATCH (env, default 200) sets the sweep's batch_size: a job stores each finished batch, so a
+# smaller batch loses less to a deadline (and gives each batched plan more steps in 5 s).
 set -uo pipefail
 N=${1:-200}
 DEADLINE=${2:-540}
@@ -40,11 +42,13 @@ for st in $STAGES; do
     */*)
       d=${st%/*}; p=${st#*/}
       timeout "$(left)" python3 -m experiments.run experiment=table1 hydra.mode=RUN \
-        domain="$d" planner="$p" n_scenes="$N" hydra.run.dir="$SWEEP/$d-$p" \
+        domain="$d" planner="$p" n_scenes="$N" batch_size="${BATCH:-200}" \
+        hydra.run.dir="$SWEEP/$d-$p" \
         hydra/job_logging=disabled 2>&1 | tr '\r' '\n' | grep -v "^\s*$" | tail -6
       rc=${PIPESTATUS[0]}
       [ "$rc" = 0 ] || { echo "$st failed (rc $rc): stopping the sweep"; ok=0; }
-      echo "$st n_scenes=$N rc=$rc wall_s=$(($(date +%s) - t0))" >> results/device/sweep_wall.txt ;;
+      echo "$st n_scenes=$N batch=${BATCH:-200} rc=$rc wall_s=$(($(date +%s) - t0))" \
+        >> results/device/sweep_wall.txt ;;
     *) echo "unknown stage $st"; ok=0 ;;
   esac
   echo "== $st: $(($(date +%s) - t0)) s"

@@ -97,9 +97,12 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
                             "scene_generation": scene_rows, "domain": domain})
 
 
-def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData:
+def _hypotheses(grid, robot, task: Task, unknown, n: int, key,
+                colliding_only: bool = False) -> costs.CostData:
     """CHS data with n hypothesis sets per scene, from colliding configurations sampled around
-    each scene's straight start-goal segment (as contacts would produce them)."""
+    each scene's straight start-goal segment (as contacts would produce them). With fewer than
+    n colliding samples the rest come from free ones, unless colliding_only (slots stay empty,
+    as no contact could have made them)."""
     b = task.q_start.shape[0]
     data = costs.empty_cost_data(grid, max(n, 1), 128, 1)
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), data)
@@ -118,10 +121,13 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData
         sph = robot_lib.link_spheres(robot, q)
         hit = jax.vmap(lambda s: world.spheres_hit(grid, dist, s, margin))(sph)  # (n_try, S)
         first = jnp.min(jnp.where(hit, robot.sphere_link, 99), axis=-1)
-        order = jnp.argsort(jnp.where(jnp.any(hit, -1), 0, 1))  # colliding ones first
+        colliding = jnp.any(hit, -1)
+        order = jnp.argsort(jnp.where(colliding, 0, 1))  # colliding ones first
         for slot in range(n):
             i = order[slot]
             mask = chs.hypothesis_voxels(grid, robot, q[i], first[i], jnp.asarray(unknown))
+            if colliding_only:
+                mask &= colliding[i]
             d = chs.add_hypothesis(d, slot, mask, jax.random.fold_in(k, slot))
         return d
 
@@ -132,7 +138,8 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData
 
 
 def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipes",
-               pop_batch: int = 256, capacity: int = 2 ** 19) -> Path:
+               pop_batch: int = 256, capacity: int = 2 ** 19,
+               colliding_only: bool = False) -> Path:
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
@@ -149,7 +156,8 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     lattice, z_goal = loop.lattices(task, belief)
     results = []
     for n_k in kappas:
-        data = _hypotheses(grid, robot, task, unknown, n_k, jax.random.key(n_k))
+        data = _hypotheses(grid, robot, task, unknown, n_k, jax.random.key(n_k), colliding_only)
+        sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
         data = data.replace(z_offset=belief.z)
 
         def run(sl, data=data):
@@ -175,7 +183,8 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
         t_batch = time.perf_counter() - t
         st = np.asarray(rb.status)
         results.append({
-            "n_kappa": n_k, "batch": 1, "plan_median_ms": 1e3 * float(np.median(single)),
+            "n_kappa": n_k, "sets_mean": float(sets[:batch].mean()),
+            "batch": 1, "plan_median_ms": 1e3 * float(np.median(single)),
             "plan_p95_ms": 1e3 * float(np.percentile(single, 95)),
             "found_fraction": float(np.mean(np.array(status) == search.FOUND)),
             "expansions_median": float(np.median(exp)),
@@ -186,10 +195,10 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
                         "expansions_median": float(np.median(np.asarray(rb.expansions)))}})
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
-        path = _write(f"plan_{domain}", {
+        path = _write(f"plan_{domain}" + ("_colliding" if colliding_only else ""), {
             "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
             "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
-            "timeout_s": cfg.plan_timeout_s,
+            "timeout_s": cfg.plan_timeout_s, "colliding_only": colliding_only,
             "note": "time per plan call from q_start with the given CHS hypothesis sets; "
                     "batched = one call for `batch` scenes", "results": results},
             echo=n_k == kappas[-1])
@@ -205,6 +214,8 @@ def main(argv=None):
     ap.add_argument("--kappas", default="0,5,15")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--pop-batch", type=int, default=256)
+    ap.add_argument("--colliding-only", action="store_true",
+                    help="hypothesis sets only from colliding samples (as real contacts)")
     ap.add_argument("--capacity", type=int, default=2 ** 19,
                     help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
     ap.add_argument("--max-scenes", type=int, default=4096,
@@ -214,7 +225,7 @@ def main(argv=None):
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
-                   a.capacity)
+                   a.capacity, a.colliding_only)
 
 
 if __name__ == "__main__":

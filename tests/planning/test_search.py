@@ -100,14 +100,22 @@ def test_eps1_matches_reference_optimum(p, pop_batch):
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(p=problems(), eps=st.sampled_from([1.5, 3.0, 10.0]), pop_batch=st.sampled_from([1, 8]))
 def test_eps_bound(p, eps, pop_batch):
+    cost_ref, r = _solve_within_bound(p, eps, pop_batch)
+    if r is not None:
+        _check_path(p, r)
+
+
+def _solve_within_bound(p, eps, pop_batch):
+    """Solve p; NO_PATH exactly when the heapq reference finds none, else FOUND within eps.
+    Returns (reference cost, result), result None for no path."""
     cost_ref, _, _ = _reference(p)
     r = _solve(p, eps, pop_batch)
     if np.isinf(cost_ref):
         assert int(r.status) == search.NO_PATH
-        return
+        return cost_ref, None
     assert int(r.status) == search.FOUND
     assert float(r.cost) <= eps * cost_ref * (1 + 1e-5)
-    _check_path(p, r)
+    return cost_ref, r
 
 
 @pytest.mark.slow
@@ -115,13 +123,9 @@ def test_eps_bound(p, eps, pop_batch):
 @given(p=problems(), eps=st.sampled_from([1.0, 1.0, 2.0, 5.0]),
        pop_batch=st.sampled_from([1, 8, 32]))
 def test_reference_randomized_slow(p, eps, pop_batch):
-    cost_ref, _, _ = _reference(p)
-    r = _solve(p, eps, pop_batch)
-    if np.isinf(cost_ref):
-        assert int(r.status) == search.NO_PATH
+    cost_ref, r = _solve_within_bound(p, eps, pop_batch)
+    if r is None:
         return
-    assert int(r.status) == search.FOUND
-    assert float(r.cost) <= eps * cost_ref * (1 + 1e-5)
     if eps == 1.0:
         np.testing.assert_allclose(float(r.cost), cost_ref, rtol=1e-5)
     _check_path(p, r)

@@ -120,10 +120,29 @@ def _action_of(dz):
 
 def partial_map(free, contact, unknown):
     """Ŵ before prediction: 0.5 unknown, 0 known-free, 1 at estimated contacts (unknown region;
-    0 elsewhere, where the world is known)."""
-    w = jnp.where(free, 0.0, 0.5)
-    w = jnp.where(contact, 1.0, w)
+    0 elsewhere, where the world is known). A voxel swept free after a contact was marked in it
+    is free: a completed sweep is certain, a contact estimate is not."""
+    w = jnp.where(contact, 1.0, 0.5)
+    w = jnp.where(free, 0.0, w)
     return jnp.where(unknown, w, 0.0).astype(jnp.float32)
+
+
+def contact_voxel(grid: VoxelGrid, robot: robot_lib.Robot, q_col, estimate_point, region):
+    """The voxel that a contact estimate marks occupied: of the robot's voxels at q_col inside
+    `region` (unknown and not known-free), the one nearest the estimated point; and whether
+    there is one.
+
+    The estimate lies on the robot's surface, 3 cm off on average, and the robot's voxel sets
+    reach about a voxel beyond its surface: the estimate's own voxel is then usually one the
+    robot also covers where it retracted to, and marking it would prune every edge leaving the
+    robot's configuration. The obstacle that stopped the robot lies in what it newly covered at
+    q_col, which excludes everything already swept free (the retract configuration included).
+    """
+    mask = chs.hypothesis_voxels(grid, robot, q_col, 0, region)
+    d2 = jnp.sum(jnp.square(grid.centers() - estimate_point), axis=-1)
+    flat = jnp.argmin(jnp.where(mask, d2, jnp.inf).reshape(-1))
+    idx = jnp.stack(jnp.unravel_index(flat, grid.shape)).astype(jnp.int32)
+    return idx, jnp.any(mask)
 
 
 def scene_mesh(devices=None) -> Mesh:
@@ -257,8 +276,9 @@ class Loop:
         data = jax.lax.cond(contact_now & (self.config.cost.planner == "chs"),
                             lambda d: chs.add_hypothesis(d, slot, mask, key), lambda d: d, data)
         data = chs.subtract_free(data, free)
-        est_idx = self.grid.clip(self.grid.world_to_index(ex.estimate_point))
-        contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(contact_now)
+        est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, ex.estimate_point,
+                                           unknown & ~free)
+        contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(contact_now & has_voxel)
         contact &= unknown
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
         new = b.replace(

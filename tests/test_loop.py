@@ -5,10 +5,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import blindjax.loop as loop_lib
 import blindjax.robot as R
 from blindjax import world as W
 from blindjax.loop import Loop, LoopConfig, Task
 from blindjax.planning.costs import CostConfig
+from blindjax.planning.lattice import action_delta
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
@@ -156,3 +158,45 @@ def test_progress_reports_every_iteration(task):
     assert [it for it, _ in calls] == list(range(int(m["num_iters"].max())))
     assert calls[0][1]["active"] == 2 and calls[0][1]["plan_failed"] == 0
     assert all(st["plan_s"] > 0 and st["iter_s"] >= st["plan_s"] for _, st in calls)
+
+
+def robot_voxels_brute(q) -> np.ndarray:
+    """The voxelization rule by brute force over every voxel centre (numpy): v is covered by
+    sphere (c, r) when |v - c| <= r + |c - centre(voxel of c)| + margin."""
+    s = np.asarray(R.link_spheres(ROBOT, q), np.float64)
+    centres = np.asarray(GRID.centers(), np.float64).reshape(-1, 3)
+    vs = GRID.voxel_size
+    own = np.asarray(GRID.origin) + (np.floor((s[:, :3] - np.asarray(GRID.origin)) / vs) + 0.5) * vs
+    reach = s[:, 3] + np.linalg.norm(s[:, :3] - own, axis=-1) + W.swept_margin(GRID)
+    d = np.linalg.norm(centres[:, None] - s[None, :, :3], axis=-1)
+    return np.any(d <= reach + 1e-6, axis=-1).reshape(GRID.shape)
+
+
+def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
+    """Ŵ marks a contact in what the robot newly covered at q_col, never a voxel of the robot
+    at the configuration it retracted to (that would prune every edge leaving it)."""
+    loop = make_loop("wunknown", max_iters=2)
+    t = sub(task, slice(0, 1))
+    m, belief = loop.run(t, np.array([7]), return_belief=True)
+    assert m["num_contacts"][0] >= 1
+    marked = np.argwhere(np.asarray(belief.contact[0]))
+    assert len(marked) == m["num_contacts"][0]
+    q_now = np.asarray(t.q_goal[0]) + np.asarray(belief.z[0]) * loop.resolution
+    here = robot_voxels_brute(q_now)
+    assert not here[tuple(marked.T)].any()
+    # and some edge leaves the robot's configuration (the regression: all 12 were pruned)
+    belief = loop.predict(belief, t.unknown)
+    data = jax.tree.map(lambda x: x[0], belief.data).replace(z_offset=belief.z[0])
+    q_from = jnp.broadcast_to(jnp.asarray(q_now, jnp.float32), (12, 6))
+    q_to = q_from + jnp.asarray(action_delta(6) * loop.resolution, jnp.float32)
+    cost = loop.edge_cost(data, q_from, q_to, jnp.zeros((12, 6), jnp.int32), jnp.arange(12))
+    assert np.isfinite(np.asarray(cost)).any()
+
+
+def test_partial_map_free_beats_an_earlier_contact():
+    free = jnp.array([True, False, True, False])
+    contact = jnp.array([True, True, False, False])
+    w = loop_lib.partial_map(free, contact, jnp.array([True, True, True, False]))
+    np.testing.assert_array_equal(np.asarray(w), [0.0, 1.0, 0.0, 0.0])
+    w = loop_lib.partial_map(jnp.zeros(4, bool), jnp.zeros(4, bool), jnp.ones(4, bool))
+    np.testing.assert_array_equal(np.asarray(w), [0.5] * 4)

@@ -63,13 +63,19 @@ def _write(what: str, record: dict, echo: bool = True) -> Path:
     return path
 
 
-def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 4096) -> Path:
+def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 4096,
+                scene_calls: list[int] | None = None) -> Path:
+    """Edge tests and scene generation per second; scene_calls: scenes per jitted generator
+    call to compare (default: `generate.default_batch_size()`)."""
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(0), 4)
     grid = sc.grid
     dist = world.distance_field(grid, jnp.asarray(sc.occupancy[0]))
     n = 4  # samples per lattice edge, as the planner uses them
-    rows = []
+    rows, scene_rows = [], []
+    record = {"edge_samples": n, "spheres": int(robot.num_spheres),
+              "grid_shape": list(grid.shape), "edge_tests": rows,
+              "scene_generation": scene_rows, "domain": domain}
     for b in batches:
         rng = np.random.default_rng(b)
         q0 = np.asarray(sc.q_goal[0]) + rng.normal(0, 0.3, (b, 6))
@@ -78,23 +84,26 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
         t = _timed(fn, jnp.asarray(q0, jnp.float32), jnp.asarray(q1, jnp.float32))
         rows.append({"batch": b, "edge_tests_per_s": b / t, "edge_test_batch_ms": 1e3 * t})
         print(rows[-1], flush=True)
-    scene_rows = []
+        _write("world", record, echo=False)
+    calls = scene_calls or [generate.default_batch_size()]
     for b in batches:
         b_eff = min(b, max_scenes)
-        t0 = time.perf_counter()
-        per_call = min(b_eff, generate.default_batch_size())
-        scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=per_call)  # compiles
-        t_first = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        out = scene_lib.sample(domain, jax.random.key(2), b_eff, batch_size=per_call)
-        jax.block_until_ready(out.occupancy)
-        t = time.perf_counter() - t0
-        scene_rows.append({"batch": b_eff, "scenes_per_call": per_call, "scenes_per_s": b_eff / t,
-                           "first_call_s": t_first})
-        print(scene_rows[-1], flush=True)
-    return _write("world", {"edge_samples": n, "spheres": int(robot.num_spheres),
-                            "grid_shape": list(grid.shape), "edge_tests": rows,
-                            "scene_generation": scene_rows, "domain": domain})
+        for per_call in sorted({generate.call_size(b_eff, c) for c in calls}):
+            t0 = time.perf_counter()
+            scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=per_call)  # compiles
+            t_first = time.perf_counter() - t0
+            stats: dict = {}
+            seeds = generate._seeds_from_key(jax.random.key(2), b_eff)
+            t0 = time.perf_counter()
+            out = generate.sample_seeds(domain, seeds, batch_size=per_call, stats=stats)
+            jax.block_until_ready(out.occupancy)
+            t = time.perf_counter() - t0
+            scene_rows.append({"batch": b_eff, "scenes_per_call": per_call,
+                               "scenes_per_s": b_eff / t,
+                               "attempts": stats["attempts"], "first_call_s": t_first})
+            print(scene_rows[-1], flush=True)
+            _write("world", record, echo=False)  # partial results survive a deadline
+    return _write("world", record)
 
 
 def _hypotheses(grid, robot, task: Task, unknown, n: int, key,
@@ -218,11 +227,15 @@ def main(argv=None):
                     help="hypothesis sets only from colliding samples (as real contacts)")
     ap.add_argument("--capacity", type=int, default=2 ** 19,
                     help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
+    ap.add_argument("--scene-calls", default="",
+                    help="scenes per generator call to compare, e.g. 1024,4096 (default: the "
+                         "generator's default for this device)")
     ap.add_argument("--max-scenes", type=int, default=4096,
                     help="cap on the scene-generation batch (generation is ~1 scene/s on a CPU)")
     a = ap.parse_args(argv)
     if a.what == "world":
-        bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes)
+        calls = [int(x) for x in a.scene_calls.split(",")] if a.scene_calls else None
+        bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
                    a.capacity, a.colliding_only)

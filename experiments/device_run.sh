@@ -34,8 +34,8 @@ for st in $STAGES; do
   if [ "$(left)" -lt 30 ]; then echo "skip $st: $(left) s left"; continue; fi
   t0=$(date +%s)
   case $st in
-    world) timeout "$(cap 150)" python3 -m experiments.bench world --batches 1,1000,100000 \
-             --max-scenes 8192 2>&1 | tail -30 ;;
+    world) timeout "$(cap 240)" python3 -m experiments.bench world --batches 1,1000,100000 \
+             --max-scenes 8192 --scene-calls "${SCENE_CALLS:-1024,4096}" 2>&1 | grep "^{" ;;
     plan) timeout "$(cap 240)" python3 -m experiments.bench plan --scenes 3 --batch 200 \
             --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
     shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;

@@ -255,6 +255,22 @@ def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0) -> dict[
     return out
 
 
+def call_size(n: int, batch_size: int) -> int:
+    """Attempts per jitted call for n scenes: a power of two (one compilation each) of at least
+    MIN_BATCH and about oversample() * n, at most batch_size. Spare slots hold further attempts
+    of the pending seeds, so a request below the batch size needs fewer calls. Which scenes
+    come out does not depend on it (a seed's first valid attempt is kept)."""
+    want = max(MIN_BATCH, oversample() * n)
+    return max(1, min(int(batch_size), 1 << (want - 1).bit_length()))
+
+
+def oversample() -> int:
+    """Attempts per requested scene that a call may hold: 4 on an accelerator (about 45% of
+    attempts are accepted, and a GPU call costs nearly the same for 4x the attempts), 1 on a
+    CPU (where attempts cost in proportion)."""
+    return 1 if jax.default_backend() == "cpu" else 4
+
+
 def _verify_batch(batch_size: int) -> int:
     """Scenes per step of the distance-field map: its O(N^2) line passes hold about 50 MB per
     scene, so keep a few on a CPU and more on an accelerator."""
@@ -309,9 +325,7 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
     batch_size = _check_batch_size(batch_size)
     seeds = seeds.astype(np.uint32)
     n = len(seeds)
-    # power-of-two batch buckets of at least MIN_BATCH (one compilation each); a small request
-    # fills the spare slots with further attempts of its seeds
-    bs = max(1, min(int(batch_size), max(MIN_BATCH, 1 << (n - 1).bit_length())))
+    bs = call_size(n, batch_size)
     fn = _compiled(dom.name, id(dom), _verify_batch(bs))
     next_attempt = np.zeros(n, np.int64)
     done = np.zeros(n, bool)

@@ -126,13 +126,16 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
         gap = jnp.maximum(jnp.maximum(lo - g, g - hi), 0).astype(jnp.float32)
         score = jnp.linalg.norm(gap, axis=-1) - reach  # <= 0: the sample can reach the box
         neg, sel = jax.lax.top_k(-score, n_near)
-        near = -neg <= 0.0
         gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
-        rs = jnp.take_along_axis(reach2, sel, axis=-1)
-        d = (idx[None, :, None, :] - gs[:, None, :, :]).astype(jnp.float32)
-        inside = (jnp.sum(d * d, axis=-1) <= rs[:, None, :]) & near[:, None, :]
-        return jnp.sum(jnp.any(inside, axis=-1) & valid[None] & grid.contains(idx)[None],
-                       axis=-1, dtype=jnp.int32)
+        rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
+        # One sample at a time in exact int32 arithmetic: the (M, K) test fuses, where a
+        # (M, K, n, 3) float difference array would be built in memory (7x slower on a CPU).
+        inside = jnp.zeros((g.shape[0], idx.shape[0]), bool)
+        for k in range(n_near):
+            d = idx[None] - gs[:, None, k, :]
+            inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
+        return jnp.sum(inside & valid[None] & grid.contains(idx)[None], axis=-1,
+                       dtype=jnp.int32)
 
     return jax.lax.map(lambda a: one(*a), (kappa_idx, kappa_valid)).T
 

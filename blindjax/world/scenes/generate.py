@@ -346,27 +346,40 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
             idx, att = slot_seed[c:c + bs], slot_attempt[c:c + bs]
             m = len(idx)
             out = fn(jnp.asarray(seeds[idx]), jnp.asarray(att.astype(np.int32)))
-            out = jax.tree.map(np.asarray, out)
             tries += m
-            ok = out["ok"][:m]
+            ok = np.asarray(out["ok"])[:m]
+            taken = []
             for j in range(m):  # attempts of a seed are in increasing order: keep the first ok
                 i = idx[j]
                 if done[i] or att[j] != next_attempt[i]:
                     continue
                 if ok[j]:
-                    for field, value in out.items():
-                        if field not in results:
-                            results[field] = np.zeros((n,) + value.shape[1:], value.dtype)
-                        results[field][i] = value[j]
+                    taken.append(j)
                     done[i] = True
                 else:
                     next_attempt[i] += 1
+            if taken:
+                for field, value in _rows(out, taken).items():
+                    if field not in results:
+                        results[field] = np.zeros((n,) + value.shape[1:], value.dtype)
+                    results[field][idx[taken]] = value
     dt = time.perf_counter() - t0
     if stats is not None:
         stats.update(attempts=tries, seconds=dt)
     if verbose:
         print(f"{dom.name}: {n} scenes from {tries} attempts in {dt:.2f} s")
     return _assemble(dom, seeds, results)
+
+
+def _rows(out: dict, rows: list[int]) -> dict[str, np.ndarray]:
+    """out[field][rows] on the host, gathered where `out` lies: only the kept attempts cross
+    to the host (a call's occupancy grids are 0.2 MB each, most of them rejected). The index is
+    padded to a power of two so that few gather shapes compile."""
+    k = len(rows)
+    pad = np.zeros(1 << (k - 1).bit_length(), np.int32)
+    pad[:k] = rows
+    sel = jnp.asarray(pad)
+    return {f: np.asarray(jnp.take(v, sel, axis=0))[:k] for f, v in out.items()}
 
 
 def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:

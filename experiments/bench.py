@@ -90,12 +90,12 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
         b_eff = min(b, max_scenes)
         for per_call in sorted({generate.call_size(b_eff, c) for c in calls}):
             t0 = time.perf_counter()
-            scene_lib.sample(domain, jax.random.key(1), b_eff, batch_size=per_call)  # compiles
+            generate.sample_seeds(domain, np.arange(b_eff), batch_size=per_call)  # compiles
             t_first = time.perf_counter() - t0
             stats: dict = {}
-            seeds = generate._seeds_from_key(jax.random.key(2), b_eff)
             t0 = time.perf_counter()
-            out = generate.sample_seeds(domain, seeds, batch_size=per_call, stats=stats)
+            out = generate.sample_seeds(domain, np.arange(b_eff, 2 * b_eff), batch_size=per_call,
+                                        stats=stats)
             jax.block_until_ready(out.occupancy)
             t = time.perf_counter() - t0
             scene_rows.append({"batch": b_eff, "scenes_per_call": per_call,

@@ -5,10 +5,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-import blindjax.loop as loop_lib
 import blindjax.robot as R
 from blindjax import world as W
-from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.loop import Loop, LoopConfig, Task, partial_map
 from blindjax.planning.costs import CostConfig
 from blindjax.planning.lattice import action_delta
 
@@ -196,7 +195,7 @@ def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
 def test_partial_map_free_beats_an_earlier_contact():
     free = jnp.array([True, False, True, False])
     contact = jnp.array([True, True, False, False])
-    w = loop_lib.partial_map(free, contact, jnp.array([True, True, True, False]))
+    w = partial_map(free, contact, jnp.array([True, True, True, False]))
     np.testing.assert_array_equal(np.asarray(w), [0.0, 1.0, 0.0, 0.0])
-    w = loop_lib.partial_map(jnp.zeros(4, bool), jnp.zeros(4, bool), jnp.ones(4, bool))
+    w = partial_map(jnp.zeros(4, bool), jnp.zeros(4, bool), jnp.ones(4, bool))
     np.testing.assert_array_equal(np.asarray(w), [0.5] * 4)

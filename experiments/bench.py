@@ -103,6 +103,11 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
                                "attempts": stats["attempts"], "first_call_s": t_first})
             print(scene_rows[-1], flush=True)
             _write("world", record, echo=False)  # partial results survive a deadline
+    # Where a call's time goes: geometry (layout, IK, placement, rasterization) vs the whole
+    # attempt (plus distance field and collision checks), at the largest call size.
+    per_call = max(generate.call_size(min(max(batches), max_scenes), c) for c in calls)
+    record["scene_breakdown"] = dict(scenes_per_call=per_call, **generate.benchmark(
+        domain, per_call, batch_size=per_call))
     return _write("world", record)
 
 

@@ -38,8 +38,6 @@ for st in $STAGES; do
              --max-scenes 8192 --scene-calls "${SCENE_CALLS:-1024,4096}" 2>&1 | grep "^{" ;;
     plan) timeout "$(cap 240)" python3 -m experiments.bench plan --scenes 3 --batch 200 \
             --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
-    plan_colliding) timeout "$(cap 240)" python3 -m experiments.bench plan --scenes 3 --batch 200 \
-            --kappas 0,5,15 --pop-batch 256 --colliding-only 2>&1 | grep -v "^ " | tail -12 ;;
     shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;
     */*)
       d=${st%/*}; p=${st#*/}

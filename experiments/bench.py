@@ -174,12 +174,13 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
         data = data.replace(z_offset=belief.z)
 
-        def run(sl, data=data):
+        def run(sl, data=data, compact_to=8):
             lat = jax.tree.map(lambda x: x[sl], lattice)
             d = jax.tree.map(lambda x: x[sl], data)
             return search.plan(lat, loop.edge_cost, d, z_goal[sl], eps=cfg.eps,
                                heuristic_fn=loop.heuristic, pop_batch=cfg.pop_batch, capacity=cfg.capacity,
-                               timeout_s=cfg.plan_timeout_s, path_max=cfg.path_max)
+                               timeout_s=cfg.plan_timeout_s, path_max=cfg.path_max,
+                               compact_to=compact_to)
 
         single = []
         status = []
@@ -192,21 +193,25 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
             status.append(int(r.status[0]))
             exp.append(int(r.expansions[0]))
         run(slice(0, batch))  # compile the batched shapes
-        t = time.perf_counter()
-        rb = run(slice(0, batch))
-        t_batch = time.perf_counter() - t
-        st = np.asarray(rb.status)
+        batched = {}
+        for compact_to in (8, 0):  # the last few running scenes continue in a batch of 8, or not
+            t = time.perf_counter()
+            rb = run(slice(0, batch), compact_to=compact_to)
+            t_batch = time.perf_counter() - t
+            st = np.asarray(rb.status)
+            batched[compact_to] = {
+                "batch": batch, "compact_to": compact_to, "plan_batch_s": t_batch,
+                "plan_per_scene_ms": 1e3 * t_batch / batch,
+                "found_fraction": float(np.mean(st == search.FOUND)),
+                "timeout_fraction": float(np.mean(st == search.TIMEOUT)),
+                "expansions_median": float(np.median(np.asarray(rb.expansions)))}
         results.append({
             "n_kappa": n_k, "sets_mean": float(sets[:batch].mean()),
             "batch": 1, "plan_median_ms": 1e3 * float(np.median(single)),
             "plan_p95_ms": 1e3 * float(np.percentile(single, 95)),
             "found_fraction": float(np.mean(np.array(status) == search.FOUND)),
             "expansions_median": float(np.median(exp)),
-            "batched": {"batch": batch, "plan_batch_s": t_batch,
-                        "plan_per_scene_ms": 1e3 * t_batch / batch,
-                        "found_fraction": float(np.mean(st == search.FOUND)),
-                        "timeout_fraction": float(np.mean(st == search.TIMEOUT)),
-                        "expansions_median": float(np.median(np.asarray(rb.expansions)))}})
+            "batched": batched[8], "batched_no_compaction": batched[0]})
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
         path = _write(f"plan_{domain}" + ("_colliding" if colliding_only else ""), {

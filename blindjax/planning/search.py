@@ -550,7 +550,8 @@ _init_batched = jax.jit(jax.vmap(init, in_axes=(None, 0, 0, 0, 0, None)), static
 def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
          heuristic_fn: HeuristicFn | None = None, *, pop_batch: int = 64,
          capacity: int = 2 ** 17, max_steps: int = 1_000_000, timeout_s: float = 5.0,
-         path_max: int = 1024, chunk_s: float = 0.05, **config_kw) -> PlanResult:
+         path_max: int = 1024, chunk_s: float = 0.05, compact_to: int = 8,
+         **config_kw) -> PlanResult:
     """Host-side planner: jitted chunks of steps until every scene is done or timeout_s.
 
     lattice, cost_data and z_goal describe one scene ((D,) lattice fields, (D,) z_goal) or B
@@ -558,6 +559,11 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
     call with a config and shapes) happens before the clock starts and is not counted. Chunks
     are sized to last about chunk_s. Returns a PlanResult (batched like the input) whose wall_s
     is each scene's time to finish; scenes unfinished at timeout_s get TIMEOUT.
+
+    compact_to: once at most this many scenes of a larger batch are still running, they go on
+    alone in a batch of compact_to (padded with a finished scene). A step costs in proportion to
+    the batch, so the last, hardest scenes get many more steps before timeout_s; each scene's
+    search is the same step for step. That batch size compiles once, outside the clock. 0 = off.
     Raises ValueError (naming the value) for a start or goal outside the lattice.
     """
     batched = np.ndim(lattice.q_start) == 2
@@ -572,6 +578,9 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
         raise ValueError(f"eps must be finite and >= 1, got {eps}")
     if not np.isfinite(timeout_s) or timeout_s <= 0:
         raise ValueError(f"timeout_s must be positive, got {timeout_s}")
+    if isinstance(compact_to, bool) or not isinstance(compact_to, (int, np.integer)) or (
+            compact_to < 0):
+        raise ValueError(f"compact_to must be an int >= 0, got {compact_to!r}")
     if not 0 <= int(max_steps) < 2 ** 31 - 1:
         raise ValueError(f"max_steps must be in [0, 2**31 - 1), got {max_steps}")
     config = SearchConfig(edge_cost_fn, heuristic_fn, pop_batch, capacity, **config_kw)
@@ -579,6 +588,8 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
                           jnp.asarray(eps, jnp.float32), jnp.asarray(max_steps, jnp.int32))
     state = jax.block_until_ready(_run_chunk_donated(state, 0))  # compiles outside the clock
     done_at = np.full((n_scenes,), np.nan)
+    rows = np.arange(n_scenes)  # the scene of each row of `state` (-1: padding)
+    finished: list[tuple[np.ndarray, PlanResult]] = []  # results taken out by compaction
     n_steps = 1
     t0 = time.perf_counter()
     while True:
@@ -587,18 +598,45 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
         state = _run_chunk_donated(state, n_steps)
         status = np.asarray(state.status)
         now = time.perf_counter()
-        done_at[(status != RUNNING) & np.isnan(done_at)] = now - t0
+        done = (status != RUNNING) & (rows >= 0)
+        done_at[rows[done & np.isnan(done_at[rows])]] = now - t0
         if np.all(status != RUNNING) or now - t0 >= timeout_s:
             break
         ran = max(1, int(np.max(np.asarray(state.steps))) - steps_before)
         per_step = (now - t_chunk) / ran
-        budget = min(chunk_s, timeout_s - (now - t0))
+        if 0 < compact_to < len(rows) and np.sum(status == RUNNING) <= compact_to:
+            state, rows = _compact(state, rows, status, compact_to, path_max, finished)
+            t_pause = time.perf_counter()
+            state = jax.block_until_ready(_run_chunk_donated(state, 0))  # compiles, 0 steps
+            t0 += time.perf_counter() - t_pause
+            per_step = per_step * compact_to / len(status)
+        budget = min(chunk_s, timeout_s - (time.perf_counter() - t0))
         n_steps = int(np.clip(budget / max(per_step, 1e-9), 1, 1 << 20))
     elapsed = time.perf_counter() - t0
     res = _result_jit(state, path_max)
+    real = np.flatnonzero(rows >= 0)
+    res = _merge([(rows[real], jax.tree.map(lambda x: x[real], res))] + finished)
     wall = np.where(np.isnan(done_at), elapsed, done_at).astype(np.float32)
     res = res.replace(wall_s=jnp.asarray(wall))
     return res if batched else _drop_batch(res)
+
+
+def _compact(state: SearchState, rows, status, size: int, path_max: int, finished: list):
+    """Keep the running rows, padded to `size` with copies of a finished one (frozen, scene
+    -1); the finished rows' results go to `finished` as (scene indices, PlanResult)."""
+    running = np.flatnonzero(status == RUNNING)
+    stopped = np.flatnonzero(status != RUNNING)
+    res = _result_jit(state, path_max)
+    finished.append((rows[stopped], jax.tree.map(lambda x: x[stopped], res)))
+    sel = np.concatenate([running, np.full(size - running.size, stopped[0])])
+    new_rows = np.concatenate([rows[running], np.full(size - running.size, -1)])
+    return jax.tree.map(lambda x: x[sel], state), new_rows
+
+
+def _merge(pieces: list[tuple[np.ndarray, PlanResult]]) -> PlanResult:
+    """One PlanResult ordered by scene from (scene indices, rows) pieces covering every scene."""
+    order = np.argsort(np.concatenate([r for r, _ in pieces]))
+    return jax.tree.map(lambda *xs: jnp.concatenate(xs)[order], *[t for _, t in pieces])
 
 
 def path_q(lattice: Lattice, res: PlanResult) -> jax.Array:

@@ -254,6 +254,30 @@ def test_batched_plan_equals_per_scene():
             assert float(r1.cost) <= eps[i] * cost_ref * (1 + 1e-5)
 
 
+def test_compacted_batch_equals_per_scene(monkeypatch):
+    """Once few scenes run, they go on in a smaller batch: every scene's result is unchanged."""
+    ps = _batch_problems(12, seed0=3)
+    eps = np.array([1.0, 2.0] * 6)
+    calls = []
+
+    def spy(*a, **k):
+        calls.append(int(np.sum(a[2] == search.RUNNING)))
+        return compact(*a, **k)
+
+    compact = search._compact
+    monkeypatch.setattr(search, "_compact", spy)
+    kw = dict(pop_batch=2, capacity=CAPACITY, chunk_s=1e-9)  # one step per chunk
+    rb = search.plan(_stack([p["lattice"] for p in ps]), ref.toy_cost,
+                     _stack([p["cost"] for p in ps]), np.stack([p["z_goal"] for p in ps]),
+                     eps, compact_to=4, **kw)
+    assert len(calls) == 1 and 1 <= calls[0] <= 4  # it did compact, once
+    assert int(rb.status[1]) == search.NO_PATH
+    assert np.all(np.isfinite(np.asarray(rb.wall_s)))
+    for i, p in enumerate(ps):
+        r1 = search.plan(p["lattice"], ref.toy_cost, p["cost"], p["z_goal"], eps[i], **kw)
+        _assert_same(_row(rb, i), r1)
+
+
 def test_vmap_weighted_astar_equals_per_scene():
     ps = _batch_problems(4, dim=2, seed0=5)
     solve = functools.partial(search.weighted_astar, edge_cost_fn=ref.toy_cost, pop_batch=8,
@@ -311,6 +335,9 @@ def test_host_boundary_errors():
         search.plan(la, ref.toy_cost, cost, np.array([1, 0]), 0.5, capacity=64, pop_batch=2)
     with pytest.raises(ValueError, match="capacity"):
         search.plan(la, ref.toy_cost, cost, np.array([1, 0]), capacity=100, pop_batch=2)
+    with pytest.raises(ValueError, match="compact_to must be an int >= 0, got -1"):
+        search.plan(la, ref.toy_cost, cost, np.array([1, 0]), capacity=64, pop_batch=2,
+                    compact_to=-1)
 
 
 def test_lattice_from_limits_and_snap():

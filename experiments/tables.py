@@ -1,6 +1,6 @@
 """Table I of the paper from trial tables: markdown, LaTeX (booktabs) and a figure.
 
-    python -m experiments.tables DIR... [--out results/tables/table1] [--paper] [--backend NAME]
+    python -m experiments.tables DIR... [--out PATH] [--paper] [--backend NAME]
 
 Each DIR is searched recursively for job directories (those holding `trials.parquet` or the
 store's part files, see `experiments.store`); a sweep directory therefore brings all its jobs.
@@ -294,8 +294,10 @@ def main(argv=None) -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("dirs", nargs="+", metavar="DIR",
                         help="job or sweep directories (searched recursively)")
-    parser.add_argument("--out", default="results/tables/table1",
-                        help="output path without suffix; writes .md, .tex and .png")
+    parser.add_argument("--out", default=None,
+                        help="output path without suffix; writes .md, .tex and .png (default: "
+                             "DIR/table1 of the first DIR, so the shipped results/tables/table1 "
+                             "changes only when named)")
     parser.add_argument("--paper", action="store_true",
                         help="show the paper's value in parentheses beside each of ours")
     parser.add_argument("--backend", default=None,
@@ -306,7 +308,7 @@ def main(argv=None) -> int:
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
-    out = Path(args.out)
+    out = Path(args.out) if args.out else Path(args.dirs[0]) / "table1"
     md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
     out.parent.mkdir(parents=True, exist_ok=True)
     md = render_markdown(cells, paper=args.paper)

@@ -138,6 +138,15 @@ def test_cli_writes_markdown_latex_png(sweep, tmp_path, capsys):
     assert "| CHS | 0.75 (0.83)" in capsys.readouterr().out
 
 
+def test_cli_default_output_is_beside_the_trials(sweep, monkeypatch, tmp_path):
+    """Without --out the table goes into the (first) directory given, never into the shipped
+    results/tables of the working directory."""
+    monkeypatch.chdir(tmp_path)
+    assert tables.main([str(sweep)]) == 0
+    assert (sweep / "table1.md").read_text(encoding="utf-8").count("| CHS |") == 1
+    assert not (tmp_path / "results").exists()
+
+
 def test_several_directories_pool_and_duplicates_are_refused(sweep, tmp_path):
     extra = tmp_path / "extra"
     TrialStore(extra).append(rows_of(("chs", "none", "pipes"), seed_offset=100))

@@ -18,10 +18,7 @@ class PrintTable(Callback):
         if not tables.find_job_dirs([sweep_dir]):
             return
         cells = tables.summarize(tables.load_trials([sweep_dir]))
-        out = sweep_dir / "table1"
-        out.with_suffix(".md").write_text(tables.render_markdown(cells))
-        out.with_suffix(".tex").write_text(tables.render_latex(cells))
-        tables.plot(cells, out.with_suffix(".png"))
+        paths = tables.write(cells, sweep_dir / "table1")
         print()
         print(tables.render_markdown(cells))
-        print(f"table and figure: {out}.md, {out}.tex, {out}.png")
+        print("table and figure: " + ", ".join(map(str, paths)))

@@ -309,15 +309,20 @@ def main(argv=None) -> int:
         print(f"error: {e}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else Path(args.dirs[0]) / "table1"
+    paths = write(cells, out, paper=args.paper)
+    print(render_markdown(cells, paper=args.paper))
+    print("wrote " + ", ".join(map(str, paths)))
+    return 0
+
+
+def write(cells, out: Path, paper: bool = False) -> tuple[Path, Path, Path]:
+    """Write `<out>.md`, `<out>.tex` and `<out>.png` (parents created); returns the paths."""
     md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    md = render_markdown(cells, paper=args.paper)
-    md_path.write_text(md, encoding="utf-8")
-    tex_path.write_text(render_latex(cells, paper=args.paper), encoding="utf-8")
-    plot(cells, png_path, paper=args.paper)
-    print(md)
-    print(f"wrote {md_path}, {tex_path}, {png_path}")
-    return 0
+    md_path.write_text(render_markdown(cells, paper=paper), encoding="utf-8")
+    tex_path.write_text(render_latex(cells, paper=paper), encoding="utf-8")
+    plot(cells, png_path, paper=paper)
+    return md_path, tex_path, png_path
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
+# Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place.
 # BATCH (env, default 200) sets the sweep's batch_size: a job stores each finished batch, so a
 # smaller batch loses less to a deadline (and gives each batched plan more steps in 5 s).
 set -uo pipefail

@@ -1,0 +1,34 @@
+#!/usr/bin/env bash
+# Unpack what experiments/device_run.sh sent back into the places we ship it from:
+#   bash experiments/device_unpack.sh FILES_AT
+# FILES_AT: the folder holding results.tgz (run's files_at). Sweep jobs with trials go to
+# results/tables/table1_sweep/DOMAIN-PLANNER/ (trials.parquet, store_meta.json, config.yaml),
+# their wall times are appended to its sweep_wall.txt, GPU bench JSON goes to results/bench/ and
+# the compilation cache to results/device/jax_cache (carry it next time). Then re-render with
+#   python -m experiments.tables results/tables/table1_sweep --out results/tables/table1 --paper
+# A job cut short has only the store's part files: it is skipped here; carry
+# results/device/sweep back in the next run to resume it.
+set -euo pipefail
+src=${1:?usage: device_unpack.sh FILES_AT}
+[ -f "$src/results.tgz" ] || { echo "no results.tgz in $src" >&2; exit 1; }
+tmp=$(mktemp -d)
+tar xzf "$src/results.tgz" -C "$tmp"
+for j in "$tmp"/results/device/sweep/*/; do
+  [ -d "$j" ] || continue
+  n=$(basename "$j")
+  if [ ! -f "$j/trials.parquet" ]; then echo "skip $n: no trials.parquet"; continue; fi
+  mkdir -p "results/tables/table1_sweep/$n"
+  cp "$j/trials.parquet" "$j/store_meta.json" "results/tables/table1_sweep/$n/"
+  [ -f "$j/.hydra/config.yaml" ] && cp "$j/.hydra/config.yaml" "results/tables/table1_sweep/$n/config.yaml"
+  echo "sweep job $n -> results/tables/table1_sweep/$n"
+done
+if [ -f "$tmp/results/device/sweep_wall.txt" ]; then
+  cat "$tmp/results/device/sweep_wall.txt" >> results/tables/table1_sweep/sweep_wall.txt
+fi
+for f in "$tmp"/results/bench/*.json; do
+  case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
+done
+if [ -d "$tmp/results/device/jax_cache" ]; then
+  mkdir -p results/device/jax_cache && cp -r "$tmp/results/device/jax_cache/." results/device/jax_cache/
+fi
+rm -rf "$tmp"

@@ -605,8 +605,10 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
         ran = max(1, int(np.max(np.asarray(state.steps))) - steps_before)
         per_step = (now - t_chunk) / ran
         if 0 < compact_to < len(rows) and np.sum(status == RUNNING) <= compact_to:
-            state, rows = _compact(state, rows, status, compact_to, path_max, finished)
+            # Off the clock, like the final results and the first compile: the finished rows'
+            # results and the compile of the smaller batch.
             t_pause = time.perf_counter()
+            state, rows = _compact(state, rows, status, compact_to, path_max, finished)
             state = jax.block_until_ready(_run_chunk_donated(state, 0))  # compiles, 0 steps
             t0 += time.perf_counter() - t_pause
             per_step = per_step * compact_to / len(status)

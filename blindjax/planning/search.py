@@ -598,8 +598,8 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
         state = _run_chunk_donated(state, n_steps)
         status = np.asarray(state.status)
         now = time.perf_counter()
-        done = (status != RUNNING) & (rows >= 0)
-        done_at[rows[done & np.isnan(done_at[rows])]] = now - t0
+        stopped = rows[(status != RUNNING) & (rows >= 0)]
+        done_at[stopped[np.isnan(done_at[stopped])]] = now - t0
         if np.all(status != RUNNING) or now - t0 >= timeout_s:
             break
         ran = max(1, int(np.max(np.asarray(state.steps))) - steps_before)
@@ -608,7 +608,8 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
             # Off the clock, like the final results and the first compile: the finished rows'
             # results and the compile of the smaller batch.
             t_pause = time.perf_counter()
-            state, rows = _compact(state, rows, status, compact_to, path_max, finished)
+            state, rows, piece = _compact(state, rows, status, compact_to, path_max)
+            finished.append(piece)
             state = jax.block_until_ready(_run_chunk_donated(state, 0))  # compiles, 0 steps
             t0 += time.perf_counter() - t_pause
             per_step = per_step * compact_to / len(status)
@@ -623,16 +624,16 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
     return res if batched else _drop_batch(res)
 
 
-def _compact(state: SearchState, rows, status, size: int, path_max: int, finished: list):
-    """Keep the running rows, padded to `size` with copies of a finished one (frozen, scene
-    -1); the finished rows' results go to `finished` as (scene indices, PlanResult)."""
+def _compact(state: SearchState, rows, status, size: int, path_max: int):
+    """(state of the running rows padded to `size` with copies of a finished one (frozen,
+    scene -1), their scenes, (scene indices, PlanResult) of the finished rows)."""
     running = np.flatnonzero(status == RUNNING)
     stopped = np.flatnonzero(status != RUNNING)
     res = _result_jit(state, path_max)
-    finished.append((rows[stopped], jax.tree.map(lambda x: x[stopped], res)))
+    piece = (rows[stopped], jax.tree.map(lambda x: x[stopped], res))
     sel = np.concatenate([running, np.full(size - running.size, stopped[0])])
     new_rows = np.concatenate([rows[running], np.full(size - running.size, -1)])
-    return jax.tree.map(lambda x: x[sel], state), new_rows
+    return jax.tree.map(lambda x: x[sel], state), new_rows, piece
 
 
 def _merge(pieces: list[tuple[np.ndarray, PlanResult]]) -> PlanResult:

@@ -12,12 +12,34 @@ from blindjax.errors import as_array
 from blindjax.robot.kinematics import flange_pose, point_jacobian
 from blindjax.robot.model import Robot
 
-HI = jax.lax.Precision.HIGHEST  # TF32 (the GPU default for f32 dots) would cost millimetres
-
 
 def _residual(robot, q, target_pos, target_axis):
     f = flange_pose(robot, q)
     return jnp.concatenate([target_pos - f[:3, 3], target_axis - f[:3, 2]])
+
+
+def _mm(a, b):
+    """a @ b by elementwise products: exact f32 on every backend (a GPU dot defaults to TF32, and
+    cuBLAS calls on 6x6 matrices cost a kernel launch each inside the iteration loop)."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
+
+
+def _spd_solve(a, b):
+    """x with a x = b for a small symmetric positive definite a (n, n), b (n,): an unrolled
+    Cholesky, elementwise (fuses into the surrounding kernel, unlike a batched LAPACK call)."""
+    n = a.shape[-1]
+    low = [[None] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            s = a[i, j] - sum((low[i][k] * low[j][k] for k in range(j)), jnp.float32(0))
+            low[i][j] = jnp.sqrt(s) if i == j else s / low[j][j]
+    y = [None] * n
+    for i in range(n):
+        y[i] = (b[i] - sum((low[i][k] * y[k] for k in range(i)), jnp.float32(0))) / low[i][i]
+    x = [None] * n
+    for i in reversed(range(n)):
+        x[i] = (y[i] - sum((low[k][i] * x[k] for k in range(i + 1, n)), jnp.float32(0))) / low[i][i]
+    return jnp.stack(x)
 
 
 def _dls(robot, q0, target_pos, target_axis, iters, damping):
@@ -26,15 +48,14 @@ def _dls(robot, q0, target_pos, target_axis, iters, damping):
     def step(q, _):
         e = _residual(robot, q, target_pos, target_axis)
         jac = point_jacobian(robot, q, 6, jnp.zeros(3))
-        f = flange_pose(robot, q)
+        z = flange_pose(robot, q)[:3, 2]
         # The error a - z is target minus current; dz/dq = w x z = -[z]x Jw.
-        z = f[:3, 2]
         skew_z = jnp.array([[0, -z[2], z[1]], [z[2], 0, -z[0]], [-z[1], z[0], 0]])
-        j_axis = -jnp.matmul(skew_z, jac[3:], precision=HI)
+        j_axis = -_mm(skew_z, jac[3:])
         j = jnp.concatenate([jac[:3], 0.3 * j_axis])
         e = e.at[3:].multiply(0.3)
-        jjt = jnp.matmul(j, j.T, precision=HI)
-        dq = jnp.matmul(j.T, jnp.linalg.solve(jjt + damping * jnp.eye(6), e), precision=HI)
+        jjt = _mm(j, j.T)
+        dq = _mm(j.T, _spd_solve(jjt + damping * jnp.eye(6), e)[:, None])[:, 0]
         q = jnp.clip(q + dq, robot.q_min, robot.q_max)
         return q, None
 

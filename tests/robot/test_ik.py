@@ -1,6 +1,7 @@
 """IK solutions checked with MuJoCo's forward kinematics of the generated MJCF."""
 
 import jax
+import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
@@ -30,3 +31,16 @@ def test_unreachable_target_is_a_clear_error():
         R.solve_ik(ROBOT, [2.5, 0, 0], [1.0, 0, 0], jax.random.key(0))
     with pytest.raises(ValueError, match="unit vector"):
         R.solve_ik(ROBOT, [0.5, 0, 0], [2.0, 0, 0], jax.random.key(0))
+
+
+def test_unrolled_spd_solve_matches_numpy():
+    from blindjax.robot.ik import _spd_solve
+
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        m = rng.normal(size=(6, 6))
+        a = m @ m.T + 1e-3 * np.eye(6)
+        b = rng.normal(size=6)
+        x = np.asarray(_spd_solve(jnp.asarray(a, jnp.float32), jnp.asarray(b, jnp.float32)))
+        ref = np.linalg.solve(a, b)
+        np.testing.assert_allclose(x, ref, rtol=0, atol=2e-4 * np.abs(ref).max())

@@ -97,6 +97,19 @@ def test_determinism_and_regeneration(pipes):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+def test_accelerator_scheduling_gives_the_same_scenes(pipes, monkeypatch):
+    """With oversample() = 4 (an accelerator's setting) each round dispatches several calls and
+    gives every pending seed several attempts; the first valid attempt per seed is still kept."""
+    from blindjax.world.scenes import generate
+
+    monkeypatch.setattr(generate, "oversample", lambda: 4)
+    stats: dict = {}
+    again = generate.sample_seeds("pipes", np.asarray(pipes.seeds), batch_size=4, stats=stats)
+    assert stats["attempts"] >= 3 * 4  # several calls in the first round
+    for a, b in zip(jax.tree.leaves(pipes), jax.tree.leaves(again)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
 def test_batched_pytree_fields(scenes):
     n, grid = scenes.n, scenes.grid
     x, y, z = grid.shape

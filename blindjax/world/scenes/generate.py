@@ -48,6 +48,7 @@ MAX_JOINT_STEP = 0.3    # rad between neighbouring witness configurations
 DIRECT_SAMPLES = 24     # samples of the straight joint path q_start -> q_goal given to populate
 BLOCKED_SAMPLES = 128   # samples of that path in the require_blocked test
 MIN_BATCH = 4           # smallest jitted batch (sample_one runs 4 attempts of its seed at once)
+MAX_CALLS_IN_FLIGHT = 8  # generator calls dispatched per round (each holds its grids on the device)
 
 # IK branch seeds (UR10e, flange at the cabinet's centre, approach +x). With the cabinet below
 # the shoulder the arm enters with the elbow below the shoulder-wrist line and the forearm
@@ -265,9 +266,11 @@ def call_size(n: int, batch_size: int) -> int:
 
 
 def oversample() -> int:
-    """Attempts per requested scene that a call may hold: 4 on an accelerator (about 45% of
-    attempts are accepted, and a GPU call costs nearly the same for 4x the attempts), 1 on a
-    CPU (where attempts cost in proportion)."""
+    """Attempts per pending scene in a round of `sample_seeds`: 4 on an accelerator, 1 on a CPU.
+
+    25-45% of attempts are accepted (H100: 0.25 on 1024 pipes seeds), so one attempt per seed
+    and round leaves a long tail of rounds, each a device-host round trip; a CPU pays for every
+    attempt in proportion, so it keeps to one."""
     return 1 if jax.default_backend() == "cpu" else 4
 
 
@@ -338,48 +341,46 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
             raise RuntimeError(f"domain {dom.name!r}: seed {seeds[bad]} produced no valid "
                                f"scene in {max_attempts} attempts")
         # Fill whole batches: pending seeds in turn, each with its next attempts (a seed's
-        # attempts keep their order, so the first valid one is the one kept).
-        total = -(-len(pending) // bs) * bs
+        # attempts keep their order, so the first valid one is the one kept). On an accelerator
+        # each pending seed gets oversample() slots, and all the round's calls are dispatched
+        # before the first result is read, so the device runs them back to back.
+        n_calls = max(-(-len(pending) // bs),
+                      min(-(-len(pending) * oversample() // bs), MAX_CALLS_IN_FLIGHT))
+        total = n_calls * bs
         slot_seed = np.resize(pending, total)
         slot_attempt = next_attempt[slot_seed] + np.arange(total) // len(pending)
+        calls = []
         for c in range(0, total, bs):
             idx, att = slot_seed[c:c + bs], slot_attempt[c:c + bs]
+            calls.append((idx, att, fn(jnp.asarray(seeds[idx]),
+                                       jnp.asarray(att.astype(np.int32)))))
+        for idx, att, out in calls:
             m = len(idx)
-            out = fn(jnp.asarray(seeds[idx]), jnp.asarray(att.astype(np.int32)))
+            # Whole arrays cross to the host (a call's 1024 grids are 0.2 GB, milliseconds over
+            # PCIe), where gathering the kept rows on the device compiled once per row count.
+            out = jax.device_get(out)
             tries += m
-            ok = np.asarray(out["ok"])[:m]
             taken = []
             for j in range(m):  # attempts of a seed are in increasing order: keep the first ok
                 i = idx[j]
                 if done[i] or att[j] != next_attempt[i]:
                     continue
-                if ok[j]:
+                if out["ok"][j]:
                     taken.append(j)
                     done[i] = True
                 else:
                     next_attempt[i] += 1
             if taken:
-                for field, value in _rows(out, taken).items():
+                for field, value in out.items():
                     if field not in results:
                         results[field] = np.zeros((n,) + value.shape[1:], value.dtype)
-                    results[field][idx[taken]] = value
+                    results[field][idx[taken]] = value[taken]
     dt = time.perf_counter() - t0
     if stats is not None:
         stats.update(attempts=tries, seconds=dt)
     if verbose:
         print(f"{dom.name}: {n} scenes from {tries} attempts in {dt:.2f} s")
     return _assemble(dom, seeds, results)
-
-
-def _rows(out: dict, rows: list[int]) -> dict[str, np.ndarray]:
-    """out[field][rows] on the host, gathered where `out` lies: only the kept attempts cross
-    to the host (a call's occupancy grids are 0.2 MB each, most of them rejected). The index is
-    padded to a power of two so that few gather shapes compile."""
-    k = len(rows)
-    pad = np.zeros(1 << (k - 1).bit_length(), np.int32)
-    pad[:k] = rows
-    sel = jnp.asarray(pad)
-    return {f: np.asarray(jnp.take(v, sel, axis=0))[:k] for f, v in out.items()}
 
 
 def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:

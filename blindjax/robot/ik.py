@@ -9,19 +9,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from blindjax.errors import as_array
-from blindjax.robot.kinematics import flange_pose, point_jacobian
+from blindjax.robot.kinematics import flange_pose, point_jacobian, small_matmul
 from blindjax.robot.model import Robot
 
 
-def _residual(robot, q, target_pos, target_axis):
-    f = flange_pose(robot, q)
+def _residual(f, target_pos, target_axis):
+    """(position error, axis misalignment) of flange pose f (4, 4)."""
     return jnp.concatenate([target_pos - f[:3, 3], target_axis - f[:3, 2]])
-
-
-def _mm(a, b):
-    """a @ b by elementwise products: exact f32 on every backend (a GPU dot defaults to TF32, and
-    cuBLAS calls on 6x6 matrices cost a kernel launch each inside the iteration loop)."""
-    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
 
 def _spd_solve(a, b):
@@ -46,21 +40,22 @@ def _dls(robot, q0, target_pos, target_axis, iters, damping):
     """Levenberg-style iterations on the 6-vector (position error, axis misalignment)."""
 
     def step(q, _):
-        e = _residual(robot, q, target_pos, target_axis)
+        f = flange_pose(robot, q)
+        e = _residual(f, target_pos, target_axis)
         jac = point_jacobian(robot, q, 6, jnp.zeros(3))
-        z = flange_pose(robot, q)[:3, 2]
+        z = f[:3, 2]
         # The error a - z is target minus current; dz/dq = w x z = -[z]x Jw.
         skew_z = jnp.array([[0, -z[2], z[1]], [z[2], 0, -z[0]], [-z[1], z[0], 0]])
-        j_axis = -_mm(skew_z, jac[3:])
+        j_axis = -small_matmul(skew_z, jac[3:])
         j = jnp.concatenate([jac[:3], 0.3 * j_axis])
         e = e.at[3:].multiply(0.3)
-        jjt = _mm(j, j.T)
-        dq = _mm(j.T, _spd_solve(jjt + damping * jnp.eye(6), e)[:, None])[:, 0]
+        jjt = small_matmul(j, j.T)
+        dq = small_matmul(j.T, _spd_solve(jjt + damping * jnp.eye(6), e)[:, None])[:, 0]
         q = jnp.clip(q + dq, robot.q_min, robot.q_max)
         return q, None
 
     q, _ = jax.lax.scan(step, q0, None, length=iters)
-    e = _residual(robot, q, target_pos, target_axis)
+    e = _residual(flange_pose(robot, q), target_pos, target_axis)
     return q, jnp.linalg.norm(e[:3]), jnp.linalg.norm(e[3:])
 
 

@@ -26,9 +26,10 @@ def dh_transform(a, d, alpha, theta):
     return jnp.stack([jnp.stack(r, axis=-1) for r in rows], axis=-2)
 
 
-def _matmul4(a, b):
-    """(..., 4, 4) @ (..., 4, 4) as broadcast multiply-adds: XLA fuses these, whereas a batched
-    dot of tiny matrices is several times slower on CPU."""
+def small_matmul(a, b):
+    """(..., n, k) @ (..., k, m) of tiny matrices as broadcast multiply-adds: XLA fuses these
+    (exact f32, no TF32), whereas a batched dot is several times slower on CPU and one library
+    call per product on a GPU."""
     return jnp.sum(a[..., :, :, None] * b[..., None, :, :], axis=-2)
 
 
@@ -39,7 +40,7 @@ def link_frames(robot: Robot, q) -> jnp.ndarray:
     eye = jnp.broadcast_to(jnp.eye(4, dtype=local.dtype), q.shape[:-1] + (4, 4))
     frames = [eye, local[..., 0, :, :]]
     for i in range(1, 6):
-        frames.append(_matmul4(frames[-1], local[..., i, :, :]))
+        frames.append(small_matmul(frames[-1], local[..., i, :, :]))
     return jnp.stack(frames, axis=-3)
 
 

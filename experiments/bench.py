@@ -153,7 +153,7 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key,
 
 def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipes",
                pop_batch: int = 256, capacity: int = 2 ** 19,
-               colliding_only: bool = False) -> Path:
+               colliding_only: bool = False, eps: float = 2.0) -> Path:
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
@@ -164,7 +164,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     task = Task(true_dist=edt(jnp.asarray(sc.occupancy)), known_dist=edt(jnp.asarray(sc.known_occupancy)),
                 unknown=jnp.asarray(unknown), q_start=jnp.asarray(sc.q_start, jnp.float32),
                 q_goal=jnp.asarray(sc.q_goal, jnp.float32))
-    cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity)
+    cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity, eps=eps)
     loop = Loop(grid, robot, cfg, sc.unknown_offset, sc.unknown_shape)
     belief = loop.init_belief(task)
     lattice, z_goal = loop.lattices(task, belief)
@@ -214,7 +214,8 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
             "batched": batched[8], "batched_no_compaction": batched[0]})
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
-        path = _write(f"plan_{domain}" + ("_colliding" if colliding_only else ""), {
+        path = _write(f"plan_{domain}" + ("_colliding" if colliding_only else "")
+                  + ("" if eps == 2.0 else f"_eps{eps:g}"), {
             "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
             "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
             "timeout_s": cfg.plan_timeout_s, "colliding_only": colliding_only,
@@ -235,6 +236,8 @@ def main(argv=None):
     ap.add_argument("--pop-batch", type=int, default=256)
     ap.add_argument("--colliding-only", action="store_true",
                     help="hypothesis sets only from colliding samples (as real contacts)")
+    ap.add_argument("--eps", type=float, default=2.0,
+                    help="Weighted A* weight (the planner configs' default is 2)")
     ap.add_argument("--capacity", type=int, default=2 ** 19,
                     help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
     ap.add_argument("--scene-calls", default="",
@@ -248,7 +251,7 @@ def main(argv=None):
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
-                   a.capacity, a.colliding_only)
+                   a.capacity, a.colliding_only, a.eps)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,7 @@ DIRECT_SAMPLES = 24     # samples of the straight joint path q_start -> q_goal g
 BLOCKED_SAMPLES = 128   # samples of that path in the require_blocked test
 MIN_BATCH = 4           # smallest jitted batch (sample_one runs 4 attempts of its seed at once)
 MAX_CALLS_IN_FLIGHT = 8  # generator calls dispatched per round (each holds its grids on the device)
+DEVICE_FIELDS = ("occ",)  # generator outputs kept on the device (the grids: ~0.2 MB per attempt)
 
 # IK branch seeds (UR10e, flange at the cabinet's centre, approach +x). With the cabinet below
 # the shoulder the arm enters with the elbow below the shoulder-wrist line and the forearm
@@ -356,31 +357,52 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
                                        jnp.asarray(att.astype(np.int32)))))
         for idx, att, out in calls:
             m = len(idx)
-            # Whole arrays cross to the host (a call's 1024 grids are 0.2 GB, milliseconds over
-            # PCIe), where gathering the kept rows on the device compiled once per row count.
-            out = jax.device_get(out)
+            # Only the small outputs cross to the host; the accepted rows of the grids are
+            # scattered into the result on the device (a fixed-shape scatter: one compilation),
+            # so the grids of rejected attempts never leave it.
+            host = jax.device_get({k: v for k, v in out.items() if k not in DEVICE_FIELDS})
             tries += m
             taken = []
             for j in range(m):  # attempts of a seed are in increasing order: keep the first ok
                 i = idx[j]
                 if done[i] or att[j] != next_attempt[i]:
                     continue
-                if out["ok"][j]:
+                if host["ok"][j]:
                     taken.append(j)
                     done[i] = True
                 else:
                     next_attempt[i] += 1
             if taken:
-                for field, value in out.items():
+                for field, value in host.items():
                     if field not in results:
                         results[field] = np.zeros((n,) + value.shape[1:], value.dtype)
                     results[field][idx[taken]] = value[taken]
+                for field in DEVICE_FIELDS:
+                    results[field] = _place_rows(results.get(field), out[field], idx[taken],
+                                                 np.asarray(taken), n)
     dt = time.perf_counter() - t0
     if stats is not None:
         stats.update(attempts=tries, seconds=dt)
     if verbose:
         print(f"{dom.name}: {n} scenes from {tries} attempts in {dt:.2f} s")
     return _assemble(dom, seeds, results)
+
+
+def _place_rows(acc, value, dst, src, n: int):
+    """acc (n, ...) on the device with acc[dst] = value[src]; acc None starts from zeros."""
+    if acc is None:
+        acc = jnp.zeros((n,) + value.shape[1:], value.dtype)
+    m = value.shape[0]
+    dst_pad = np.full(m, n, np.int32)  # index n is out of bounds: those rows are dropped
+    dst_pad[:len(dst)] = dst
+    src_pad = np.zeros(m, np.int32)
+    src_pad[:len(src)] = src
+    return _scatter_rows(acc, value, dst_pad, src_pad)
+
+
+@functools.partial(jax.jit, donate_argnums=0)
+def _scatter_rows(acc, value, dst, src):
+    return acc.at[dst].set(value[src], mode="drop")
 
 
 def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:
@@ -397,7 +419,7 @@ def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:
                               jnp.asarray(r["size"]), jnp.asarray(r["valid"])),
         label=jnp.asarray(r["label"]),
         occupancy=jnp.asarray(occ),
-        known_occupancy=jnp.asarray(occ & ~mask),
+        known_occupancy=occ & ~jnp.asarray(mask),
         q_start=jnp.asarray(q[:, 0]),
         q_goal=jnp.asarray(q[:, -1]),
         target_pos=jnp.asarray(r["target"]),

@@ -111,12 +111,17 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
     return _write("world", record)
 
 
-def _hypotheses(grid, robot, task: Task, unknown, n: int, key,
-                colliding_only: bool = False) -> costs.CostData:
-    """CHS data with n hypothesis sets per scene, from colliding configurations sampled around
-    each scene's straight start-goal segment (as contacts would produce them). With fewer than
-    n colliding samples the rest come from free ones, unless colliding_only (slots stay empty,
-    as no contact could have made them)."""
+def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData:
+    """CHS data with up to n hypothesis sets per scene, made the way the loop makes them.
+
+    Each contact is the first configuration that touches a true obstacle on a straight joint
+    motion from q_start towards a target sampled around the start-goal segment; motions that
+    touch known occupancy first are dropped (the planner never enters it). The configurations
+    before the contact are known-free: their voxels are subtracted from every set, as the loop
+    subtracts every executed sweep. A set is the voxels of the links from the first touching
+    one to the end, inside the unknown region. A scene with fewer than n such contacts keeps
+    the remaining slots empty (`sets_mean` reports it).
+    """
     b = task.q_start.shape[0]
     data = costs.empty_cost_data(grid, max(n, 1), 128, 1)
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), data)
@@ -125,35 +130,59 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key,
         return data.replace(kappa_idx=data.kappa_idx[:, :0], kappa_valid=data.kappa_valid[:, :0],
                             kappa_exact=data.kappa_exact[:, :0])
     margin = world.swept_margin(grid)
-    n_try = 512
+    n_try, n_walk = 256, 48
+    region = jnp.asarray(unknown)
+    max_radius = float(np.max(np.asarray(robot.sphere_radius)))
+    far = jnp.array([1e3, 1e3, 1e3, 0.0])
 
     @jax.jit
-    def one(d, q_start, q_goal, dist, k):
+    def one(d, q_start, q_goal, true_dist, known_dist, k):
         k1, k2 = jax.random.split(k)
         u = jax.random.uniform(k1, (n_try, 1), minval=0.2, maxval=1.0)
-        q = (1 - u) * q_start + u * q_goal + 0.15 * jax.random.normal(k2, (n_try, 6))
-        sph = robot_lib.link_spheres(robot, q)
-        hit = jax.vmap(lambda s: world.spheres_hit(grid, dist, s, margin))(sph)  # (n_try, S)
-        first = jnp.min(jnp.where(hit, robot.sphere_link, 99), axis=-1)
-        colliding = jnp.any(hit, -1)
-        order = jnp.argsort(jnp.where(colliding, 0, 1))  # colliding ones first
+        target = (1 - u) * q_start + u * q_goal + 0.15 * jax.random.normal(k2, (n_try, 6))
+        s = jnp.linspace(0.0, 1.0, n_walk)[None, :, None]
+        walk = q_start + s * (target - q_start)[:, None, :]               # (n_try, T, 6)
+        sph = robot_lib.link_spheres(robot, walk)                          # (n_try, T, S, 4)
+        hit = world.spheres_hit(grid, true_dist, sph, margin)              # (n_try, T, S)
+        col = jnp.any(hit, -1)
+        t_col = jnp.argmax(col, axis=-1)                                   # first touching sample
+        steps = jnp.arange(n_walk)
+        known = jnp.any(world.spheres_hit(grid, known_dist, sph, margin), -1)
+        ok = (jnp.any(col, -1) & (t_col > 0)
+              & ~jnp.any(known & (steps <= t_col[:, None]), -1))
+        order = jnp.argsort(jnp.where(ok, 0, 1))[:n]                        # contacts first
+        free = jnp.zeros(grid.shape, bool)
         for slot in range(n):
             i = order[slot]
-            mask = chs.hypothesis_voxels(grid, robot, q[i], first[i], jnp.asarray(unknown))
-            if colliding_only:
-                mask &= colliding[i]
-            d = chs.add_hypothesis(d, slot, mask, jax.random.fold_in(k, slot))
-        return d
+            before = (steps < t_col[i])[:, None, None] & ok[i]
+            swept = jnp.where(before, sph[i], far).reshape(-1, 4)
+            free |= world.sphere_voxels(grid, swept, margin, max_radius)
+        for slot in range(n):
+            i = order[slot]
+            at = hit[i, t_col[i]]
+            first = jnp.min(jnp.where(at, robot.sphere_link, 99))
+            mask = chs.hypothesis_voxels(grid, robot, walk[i, t_col[i]], first, region & ~free)
+            d = chs.add_hypothesis(d, slot, mask & ok[i], jax.random.fold_in(k, slot))
+        return chs.subtract_free(d, free)
 
     keys = jax.random.split(key, b)
     out = [one(jax.tree.map(lambda x, i=i: x[i], data), task.q_start[i], task.q_goal[i],
-               task.true_dist[i], keys[i]) for i in range(b)]
+               task.true_dist[i], task.known_dist[i], keys[i]) for i in range(b)]
     return jax.tree.map(lambda *x: jnp.stack(x), *out)
+
+
+def _status_counts(status) -> dict[str, int]:
+    names, counts = np.unique(np.asarray(status), return_counts=True)
+    return {search.STATUS_NAMES[int(k)]: int(c) for k, c in zip(names, counts)}
 
 
 def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipes",
                pop_batch: int = 256, capacity: int = 2 ** 19,
-               colliding_only: bool = False, eps: float = 2.0) -> Path:
+               eps: float = 2.0, single_pop_batch: int | None = None) -> Path:
+    """Plan-call timings for CHS with each number of hypothesis sets in `kappas`: n_scenes
+    single-scene calls (popping `single_pop_batch` nodes per step, default pop_batch: one scene
+    alone needs more nodes per step to fill an accelerator) and one call for `batch` scenes."""
+    single_pop_batch = single_pop_batch or pop_batch
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
@@ -170,25 +199,25 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     lattice, z_goal = loop.lattices(task, belief)
     results = []
     for n_k in kappas:
-        data = _hypotheses(grid, robot, task, unknown, n_k, jax.random.key(n_k), colliding_only)
+        data = _hypotheses(grid, robot, task, unknown, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
         data = data.replace(z_offset=belief.z)
 
-        def run(sl, data=data, compact_to=8):
+        def run(sl, data=data, compact_to=8, pop=cfg.pop_batch):
             lat = jax.tree.map(lambda x: x[sl], lattice)
             d = jax.tree.map(lambda x: x[sl], data)
             return search.plan(lat, loop.edge_cost, d, z_goal[sl], eps=cfg.eps,
-                               heuristic_fn=loop.heuristic, pop_batch=cfg.pop_batch, capacity=cfg.capacity,
+                               heuristic_fn=loop.heuristic, pop_batch=pop, capacity=cfg.capacity,
                                timeout_s=cfg.plan_timeout_s, path_max=cfg.path_max,
                                compact_to=compact_to)
 
         single = []
         status = []
         exp = []
-        run(slice(0, 1))  # compile
+        run(slice(0, 1), pop=single_pop_batch)  # compile
         for i in range(n_scenes):
             t = time.perf_counter()
-            r = run(slice(i, i + 1))
+            r = run(slice(i, i + 1), pop=single_pop_batch)
             single.append(time.perf_counter() - t)
             status.append(int(r.status[0]))
             exp.append(int(r.expansions[0]))
@@ -204,21 +233,25 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
                 "plan_per_scene_ms": 1e3 * t_batch / batch,
                 "found_fraction": float(np.mean(st == search.FOUND)),
                 "timeout_fraction": float(np.mean(st == search.TIMEOUT)),
+                "status_counts": _status_counts(st),
                 "expansions_median": float(np.median(np.asarray(rb.expansions)))}
         results.append({
             "n_kappa": n_k, "sets_mean": float(sets[:batch].mean()),
-            "batch": 1, "plan_median_ms": 1e3 * float(np.median(single)),
+            "batch": 1, "single_pop_batch": single_pop_batch,
+            "plan_median_ms": 1e3 * float(np.median(single)),
             "plan_p95_ms": 1e3 * float(np.percentile(single, 95)),
             "found_fraction": float(np.mean(np.array(status) == search.FOUND)),
+            "status_counts": _status_counts(status),
             "expansions_median": float(np.median(exp)),
             "batched": batched[8], "batched_no_compaction": batched[0]})
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
-        path = _write(f"plan_{domain}" + ("_colliding" if colliding_only else "")
-                  + ("" if eps == 2.0 else f"_eps{eps:g}"), {
+        path = _write(f"plan_{domain}" + ("" if eps == 2.0 else f"_eps{eps:g}"), {
             "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
             "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
-            "timeout_s": cfg.plan_timeout_s, "colliding_only": colliding_only,
+            "timeout_s": cfg.plan_timeout_s,
+            "hypotheses": "up to n_kappa sets from first contacts of straight motions from "
+                          "q_start, minus the voxels those motions swept (bench._hypotheses)",
             "note": "time per plan call from q_start with the given CHS hypothesis sets; "
                     "batched = one call for `batch` scenes", "results": results},
             echo=n_k == kappas[-1])
@@ -234,10 +267,10 @@ def main(argv=None):
     ap.add_argument("--kappas", default="0,5,15")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--pop-batch", type=int, default=256)
-    ap.add_argument("--colliding-only", action="store_true",
-                    help="hypothesis sets only from colliding samples (as real contacts)")
     ap.add_argument("--eps", type=float, default=2.0,
                     help="Weighted A* weight (the planner configs' default is 2)")
+    ap.add_argument("--single-pop-batch", type=int, default=0,
+                    help="nodes popped per step in the single-scene calls (default: --pop-batch)")
     ap.add_argument("--capacity", type=int, default=2 ** 19,
                     help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
     ap.add_argument("--scene-calls", default="",
@@ -251,7 +284,7 @@ def main(argv=None):
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
-                   a.capacity, a.colliding_only, a.eps)
+                   a.capacity, a.eps, a.single_pop_batch or None)
 
 
 if __name__ == "__main__":

@@ -90,6 +90,19 @@ class Task:
     q_goal: jax.Array
 
 
+_distance_fields = jax.jit(jax.vmap(distance_field, in_axes=(None, 0)))
+
+
+def task_of(scenes) -> Task:
+    """The Task of a batch of `blindjax.world.scenes.Scenes`: the distance fields of its true
+    and known occupancy (computed on the device), its unknown region, start and goal."""
+    return Task(true_dist=_distance_fields(scenes.grid, jnp.asarray(scenes.occupancy)),
+                known_dist=_distance_fields(scenes.grid, jnp.asarray(scenes.known_occupancy)),
+                unknown=jnp.asarray(scenes.unknown_mask()),
+                q_start=jnp.asarray(scenes.q_start, jnp.float32),
+                q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
+
+
 @struct.dataclass(frozen=True)
 class Belief:
     """Per-scene belief and bookkeeping (B leading on every array).

@@ -23,7 +23,7 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax import world
-from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.loop import Loop, LoopConfig, Task, task_of
 from blindjax.planning import chs, costs, search
 from blindjax.world import scenes as scene_lib
 from blindjax.world.scenes import generate
@@ -111,7 +111,7 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
     return _write("world", record)
 
 
-def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData:
+def _hypotheses(grid, robot, task: Task, n: int, key) -> costs.CostData:
     """CHS data with up to n hypothesis sets per scene, made the way the loop makes them.
 
     Each contact is the first configuration that touches a true obstacle on a straight joint
@@ -131,7 +131,7 @@ def _hypotheses(grid, robot, task: Task, unknown, n: int, key) -> costs.CostData
                             kappa_exact=data.kappa_exact[:, :0])
     margin = world.swept_margin(grid)
     n_try, n_walk = 256, 48
-    region = jnp.asarray(unknown)
+    region = task.unknown
     max_radius = float(np.max(np.asarray(robot.sphere_radius)))
     far = jnp.array([1e3, 1e3, 1e3, 0.0])
 
@@ -182,24 +182,18 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     """Plan-call timings for CHS with each number of hypothesis sets in `kappas`: n_scenes
     single-scene calls (popping `single_pop_batch` nodes per step, default pop_batch: one scene
     alone needs more nodes per step to fill an accelerator) and one call for `batch` scenes."""
-    single_pop_batch = single_pop_batch or pop_batch
+    single_pop_batch = pop_batch if single_pop_batch is None else single_pop_batch
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
-    unknown = np.zeros(grid.shape, bool)
-    (x, y, z), (nx, ny, nz) = sc.unknown_offset, sc.unknown_shape
-    unknown[x:x + nx, y:y + ny, z:z + nz] = True
-    edt = jax.jit(jax.vmap(lambda o: world.distance_field(grid, o)))
-    task = Task(true_dist=edt(jnp.asarray(sc.occupancy)), known_dist=edt(jnp.asarray(sc.known_occupancy)),
-                unknown=jnp.asarray(unknown), q_start=jnp.asarray(sc.q_start, jnp.float32),
-                q_goal=jnp.asarray(sc.q_goal, jnp.float32))
+    task = task_of(sc)
     cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity, eps=eps)
     loop = Loop(grid, robot, cfg, sc.unknown_offset, sc.unknown_shape)
     belief = loop.init_belief(task)
     lattice, z_goal = loop.lattices(task, belief)
     results = []
     for n_k in kappas:
-        data = _hypotheses(grid, robot, task, unknown, n_k, jax.random.key(n_k))
+        data = _hypotheses(grid, robot, task, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
         data = data.replace(z_offset=belief.z)
 
@@ -269,7 +263,7 @@ def main(argv=None):
     ap.add_argument("--pop-batch", type=int, default=256)
     ap.add_argument("--eps", type=float, default=2.0,
                     help="Weighted A* weight (the planner configs' default is 2)")
-    ap.add_argument("--single-pop-batch", type=int, default=0,
+    ap.add_argument("--single-pop-batch", type=int, default=None,
                     help="nodes popped per step in the single-scene calls (default: --pop-batch)")
     ap.add_argument("--capacity", type=int, default=2 ** 19,
                     help="node slots per scene (pop_batch * 12 per step, ~1 step per path edge)")
@@ -284,7 +278,7 @@ def main(argv=None):
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
-                   a.capacity, a.eps, a.single_pop_batch or None)
+                   a.capacity, a.eps, a.single_pop_batch)
 
 
 if __name__ == "__main__":

@@ -16,14 +16,12 @@ import traceback
 
 import hydra
 import jax
-import jax.numpy as jnp
 import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax import world
-from blindjax.loop import Loop, LoopConfig, Task, scene_mesh
+from blindjax.loop import Loop, LoopConfig, Task, scene_mesh, task_of
 from blindjax.planning import costs, search
 from blindjax.sim.geometric import ExecutionConfig
 from blindjax.world import scenes as scene_lib
@@ -82,11 +80,8 @@ class Job:
         domain = scene_lib.get_domain(spec.domain.name)
         self.grid = domain.grid()
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
-        self.unknown = np.zeros(self.grid.shape, bool)
-        self.unknown[tuple(slice(o, o + n) for o, n in zip(offset, shape))] = True
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
         self.loop = Loop(self.grid, self.robot, loop_config(spec), offset, shape, mesh=self.mesh)
-        self._edt = jax.jit(jax.vmap(lambda o: world.distance_field(self.grid, o)))
 
     def _solvable(self, task: Task) -> np.ndarray:
         """Does a path exist in G with full knowledge of the obstacles (deterministic budget)?
@@ -110,12 +105,7 @@ class Job:
         return (np.asarray(res.status) == search.FOUND)[:b]
 
     def task(self, scenes) -> Task:
-        occ = jnp.asarray(scenes.occupancy)
-        known = jnp.asarray(scenes.known_occupancy)
-        return Task(true_dist=self._edt(occ), known_dist=self._edt(known),
-                    unknown=jnp.asarray(self.unknown),
-                    q_start=jnp.asarray(scenes.q_start, jnp.float32),
-                    q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
+        return task_of(scenes)
 
     def scenes_for(self, indices: list[int]):
         """The solvable scene of each index: candidates (seed, index, attempt) in order."""

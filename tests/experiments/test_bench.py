@@ -1,13 +1,11 @@
 """The planning benchmark's synthetic hypothesis sets obey what real contacts guarantee."""
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import blindjax.robot as robot_lib
-from blindjax import world
-from blindjax.loop import Task
+from blindjax.loop import task_of
 from blindjax.world import scenes
 from experiments.bench import _hypotheses
 
@@ -16,17 +14,10 @@ from experiments.bench import _hypotheses
 def test_benchmark_hypotheses_hold_a_true_contact_voxel_in_the_unknown_region():
     robot = robot_lib.ur10e()
     sc = scenes.sample("pipes", jax.random.key(3), 1)
-    grid = sc.grid
-    unknown = np.zeros(grid.shape, bool)
-    (x, y, z), (nx, ny, nz) = sc.unknown_offset, sc.unknown_shape
-    unknown[x:x + nx, y:y + ny, z:z + nz] = True
+    unknown = sc.unknown_mask()
     occ = np.asarray(sc.occupancy[0])
     known = np.asarray(sc.known_occupancy[0])
-    task = Task(true_dist=world.distance_field(grid, jnp.asarray(occ))[None],
-                known_dist=world.distance_field(grid, jnp.asarray(known))[None],
-                unknown=jnp.asarray(unknown), q_start=jnp.asarray(sc.q_start, jnp.float32),
-                q_goal=jnp.asarray(sc.q_goal, jnp.float32))
-    data = _hypotheses(grid, robot, task, unknown, 12, jax.random.key(0))
+    data = _hypotheses(sc.grid, robot, task_of(sc), 12, jax.random.key(0))
     idx = np.asarray(data.kappa_idx[0])
     valid = np.asarray(data.kappa_valid[0])
     exact = np.asarray(data.kappa_exact[0])

@@ -2,6 +2,7 @@
 
     python -m experiments.bench world [--batches 1,1000,100000]
     python -m experiments.bench plan  [--scenes 20 --batch 200 --kappas 0,5,15]
+    python -m experiments.bench heuristic [--domain pipes --scenes 6]   (experiments/heuristic_check)
 
 Each writes results/bench/<what>_<device>.json whose keys name metric and unit and which
 records the device, the jax version and the settings. Timings exclude compilation (one warm-up
@@ -254,7 +255,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("what", choices=["world", "plan"])
+    ap.add_argument("what", choices=["world", "plan", "heuristic"])
     ap.add_argument("--batches", default="1,1000,100000")
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--batch", type=int, default=200)
@@ -276,6 +277,10 @@ def main(argv=None):
     if a.what == "world":
         calls = [int(x) for x in a.scene_calls.split(",")] if a.scene_calls else None
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
+    elif a.what == "heuristic":
+        from experiments.heuristic_check import check
+
+        _write(f"heuristic_{a.domain}", check(a.domain, a.scenes))
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
                    a.capacity, a.eps, a.single_pop_batch)

@@ -1,0 +1,97 @@
+"""Would an SMPL-style workspace BFS heuristic cut the planner's expansions? (the planning issue)
+
+    python -m experiments.bench heuristic [--domain pipes --scenes 6 --nodes 2000]
+
+SMPL's BFS heuristic is the shortest path of the end effector from its cell to the goal's cell
+through cells free of known obstacles. To keep Weighted A*'s eps bound it has to be a lower
+bound of the lattice cost sum_j |dq_j|: a joint motion dq moves every robot point by at most
+sum_j lever_arm_j |dq_j| <= max_j lever_arm_j * cost, so h_bfs = d_geo / max_j lever_arm_j,
+with d_geo the 26-connected voxel Dijkstra distance divided by GRID_STRETCH = 1.128 (a
+26-connected path is at most 12.8% longer than the straight segment it follows; around voxelized
+walls the bound is approximate). A planner would use h = max(h_joint, h_bfs), so h_bfs can
+only help at nodes where it exceeds h_joint; this counts them.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+
+import blindjax.robot as robot_lib
+from blindjax.loop import default_resolution
+from blindjax.world import scenes as scene_lib
+
+# Max ratio of a shortest 26-connected grid path to the straight segment: max over unit d with
+# d1 >= d2 >= d3 >= 0 of d3*sqrt3 + (d2-d3)*sqrt2 + (d1-d2) = |(1, sqrt2-1, sqrt3-sqrt2)|.
+GRID_STRETCH = float(np.sqrt(1 + (np.sqrt(2) - 1) ** 2 + (np.sqrt(3) - np.sqrt(2)) ** 2))
+
+
+def voxel_graph(free: np.ndarray, voxel_size: float):
+    """Sparse 26-connected graph over the voxels (flat C order) with both ends in `free`."""
+    shape = free.shape
+    flat = free.reshape(-1)
+    idx = np.arange(flat.size).reshape(shape)
+    rows, cols, w = [], [], []
+    for d in np.ndindex(3, 3, 3):
+        d = np.array(d) - 1
+        if tuple(d) <= (0, 0, 0):  # each undirected edge once
+            continue
+        lo, hi = np.maximum(0, -d), np.array(shape) - np.maximum(0, d)
+        a = idx[lo[0]:hi[0], lo[1]:hi[1], lo[2]:hi[2]].ravel()
+        b = a + int(d @ np.array([shape[1] * shape[2], shape[2], 1]))
+        ok = flat[a] & flat[b]
+        rows.append(a[ok])
+        cols.append(b[ok])
+        w.append(np.full(int(ok.sum()), voxel_size * float(np.linalg.norm(d))))
+    n = flat.size
+    return coo_matrix((np.concatenate(w), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n)).tocsr()
+
+
+def geodesic_lower_bound(free: np.ndarray, voxel_size: float, goal_cell) -> np.ndarray:
+    """(X, Y, Z) lower bound of the free-space path length from each voxel to `goal_cell`."""
+    graph = voxel_graph(free, voxel_size)
+    goal = int(np.ravel_multi_index(tuple(goal_cell), free.shape))
+    return (dijkstra(graph, directed=False, indices=goal) / GRID_STRETCH).reshape(free.shape)
+
+
+def check(domain: str = "pipes", n_scenes: int = 6, n_nodes: int = 2000, seed: int = 3) -> dict:
+    robot = robot_lib.ur10e()
+    lever = float(np.max(np.asarray(robot.lever_arm)))
+    sc = scene_lib.sample(domain, jax.random.key(seed), n_scenes)
+    res = np.asarray(default_resolution(robot, sc.grid))
+    origin, vs = np.asarray(sc.grid.origin), float(sc.grid.voxel_size)
+    shape = np.array(sc.grid.shape)
+
+    def flange(q):
+        p = np.asarray(robot_lib.flange_pose(robot, jnp.asarray(q, jnp.float32))[..., :3, 3])
+        return p, np.floor((p - origin) / vs).astype(int)
+
+    at_start, dominated, median_ratio = [], [], []
+    for i in range(n_scenes):
+        qs, qg = np.asarray(sc.q_start[i]), np.asarray(sc.q_goal[i])
+        pg, cg = flange(qg)
+        dist = geodesic_lower_bound(~np.asarray(sc.known_occupancy[i]), vs, cg)
+        rng = np.random.default_rng(i)
+        u = rng.uniform(0.0, 1.0, (n_nodes, 1))
+        jitter = rng.normal(0.0, 0.3, (n_nodes, 6)) * (rng.uniform(size=(n_nodes, 1)) < 0.5)
+        q = np.vstack([qs[None], (1 - u) * qs + u * qg + jitter])
+        p, c = flange(q)
+        inside = np.all((c >= 0) & (c < shape), axis=-1)
+        d = np.linalg.norm(p - pg, axis=-1)  # outside the grid (or in a wall): straight line
+        d_geo = dist[tuple(np.clip(c, 0, shape - 1).T)]
+        d = np.where(inside & np.isfinite(d_geo), np.maximum(d, d_geo), d)
+        h_bfs = d / lever
+        h_joint = np.sum(np.round(np.abs(q - qg) / res) * res, axis=-1)
+        ok = h_joint > 0
+        at_start.append(float(h_bfs[0] / h_joint[0]))
+        dominated.append(float(np.mean(h_bfs[1:] > h_joint[1:])))
+        median_ratio.append(float(np.median(h_bfs[ok] / h_joint[ok])))
+    return {"domain": domain, "scenes": n_scenes, "nodes_per_scene": n_nodes,
+            "max_lever_arm_m": lever, "resolution_rad": res.tolist(),
+            "h_bfs_over_h_joint_at_start": at_start,
+            "h_bfs_over_h_joint_median": median_ratio,
+            "fraction_nodes_h_bfs_above_h_joint": dominated}

@@ -38,7 +38,7 @@ for st in $STAGES; do
     world) timeout "$(cap 240)" python3 -m experiments.bench world --batches 1,1000,100000 \
              --max-scenes 8192 --scene-calls "${SCENE_CALLS:-1024}" 2>&1 | grep -E "^\{|Error|error" ;;
     plan) timeout "$(cap 300)" python3 -m experiments.bench plan --scenes "${PLAN_SCENES:-8}" --batch 200 \
-            --single-pop-batch 2048 --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
+            --single-pop-batch 256 --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
     shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;
     */*)
       d=${st%/*}; p=${st#*/}

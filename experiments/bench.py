@@ -2,6 +2,7 @@
 
     python -m experiments.bench world [--batches 1,1000,100000]
     python -m experiments.bench plan  [--scenes 20 --batch 200 --kappas 0,5,15]
+    python -m experiments.bench step  [--batch 200 --kappas 0,5,15]   (one step's edge costs)
     python -m experiments.bench heuristic [--domain pipes --scenes 6]   (experiments/heuristic_check)
 
 Each writes results/bench/<what>_<device>.json whose keys name metric and unit and which
@@ -253,9 +254,42 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     return path
 
 
+def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: int = 256) -> Path:
+    """One search step's edge-cost call, alone: `batch` scenes x pop_batch * 12 edges (a step's
+    successors) around the start-goal segments, for CHS with each number of hypothesis sets.
+    Shows what the sets add to a step (the CHS count), which bounds the batched plan time."""
+    robot = robot_lib.ur10e()
+    n_scenes = min(batch, 4)  # the scenes (and their sets) repeat over the batch
+    sc = scene_lib.sample(domain, jax.random.key(3), n_scenes)
+    task = task_of(sc)
+    loop = Loop(sc.grid, robot, LoopConfig(), sc.unknown_offset, sc.unknown_shape)
+    res, m = np.asarray(loop.resolution), pop_batch * 12
+    rng = np.random.default_rng(0)
+    s = np.arange(batch) % n_scenes
+    q_start, q_goal = np.asarray(task.q_start)[s, None], np.asarray(task.q_goal)[s, None]
+    u = rng.uniform(0.0, 1.0, (batch, m, 1))
+    q_from = (1 - u) * q_start + u * q_goal + rng.normal(0.0, 0.05, (batch, m, 6))
+    action = rng.integers(0, 12, (batch, m))
+    step = np.zeros((batch, m, 6))
+    np.put_along_axis(step, (action // 2)[..., None],
+                      (np.where(action % 2 == 0, 1, -1) * res[action // 2])[..., None], -1)
+    args = (jnp.asarray(q_from, jnp.float32), jnp.asarray(q_from + step, jnp.float32),
+            jnp.zeros((batch, m, 6), jnp.int32), jnp.asarray(action, jnp.int32))
+    edge_cost = jax.jit(jax.vmap(loop.edge_cost))
+    rows = []
+    for n_k in kappas:
+        data = _hypotheses(sc.grid, robot, task, n_k, jax.random.key(n_k))
+        data = jax.tree.map(lambda x: x[s], data)
+        rows.append({"n_kappa": n_k, "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
+    return _write(f"plan_step_{domain}", {
+        "domain": domain, "batch": batch, "pop_batch": pop_batch, "edges_per_scene": m,
+        "note": "one call of the edge cost on a step's successors (no search); the sets are "
+                "bench._hypotheses'", "results": rows})
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("what", choices=["world", "plan", "heuristic"])
+    ap.add_argument("what", choices=["world", "plan", "step", "heuristic"])
     ap.add_argument("--batches", default="1,1000,100000")
     ap.add_argument("--scenes", type=int, default=10)
     ap.add_argument("--batch", type=int, default=200)
@@ -277,6 +311,8 @@ def main(argv=None):
     if a.what == "world":
         calls = [int(x) for x in a.scene_calls.split(",")] if a.scene_calls else None
         bench_world([int(x) for x in a.batches.split(",")], a.domain, a.max_scenes, calls)
+    elif a.what == "step":
+        bench_step(a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch)
     elif a.what == "heuristic":
         from experiments.heuristic_check import check
 

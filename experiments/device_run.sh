@@ -3,8 +3,9 @@
 # On the device (the repo is the cwd, .whl carried):
 #   bash experiments/device_run.sh N DEADLINE_S [STAGE...]
 # N: scenes per sweep job; DEADLINE_S: wall seconds for the whole script (a stage that cannot
-# start with 30 s left is skipped). Stages, in order: world, plan, shard (a 1-device mesh gives
-# the unsharded trials), and DOMAIN/PLANNER sweep jobs (default: all six of Table I). Each sweep
+# start with 30 s left is skipped). Stages, in order: world, plan, step (one search step's edge
+# costs), shard (a 1-device mesh gives the unsharded trials), and DOMAIN/PLANNER sweep jobs
+# (default: all six of Table I; `step` and `shard` run only when named). Each sweep
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
@@ -39,6 +40,8 @@ for st in $STAGES; do
              --max-scenes 8192 --scene-calls "${SCENE_CALLS:-1024}" 2>&1 | grep -E "^\{|Error|error" ;;
     plan) timeout "$(cap 300)" python3 -m experiments.bench plan --scenes "${PLAN_SCENES:-8}" --batch 200 \
             --single-pop-batch 256 --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
+    step) timeout "$(cap 90)" python3 -m experiments.bench step --batch 200 --kappas 0,5,15 \
+            2>&1 | grep -E "edge_cost_ms|Error" ;;
     shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;
     */*)
       d=${st%/*}; p=${st#*/}

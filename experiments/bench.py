@@ -27,6 +27,7 @@ import blindjax.robot as robot_lib
 from blindjax import world
 from blindjax.loop import Loop, LoopConfig, Task, task_of
 from blindjax.planning import chs, costs, search
+from blindjax.planning.lattice import action_delta
 from blindjax.world import scenes as scene_lib
 from blindjax.world.scenes import generate
 
@@ -270,9 +271,7 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     u = rng.uniform(0.0, 1.0, (batch, m, 1))
     q_from = (1 - u) * q_start + u * q_goal + rng.normal(0.0, 0.05, (batch, m, 6))
     action = rng.integers(0, 12, (batch, m))
-    step = np.zeros((batch, m, 6))
-    np.put_along_axis(step, (action // 2)[..., None],
-                      (np.where(action % 2 == 0, 1, -1) * res[action // 2])[..., None], -1)
+    step = action_delta(6)[action] * res
     args = (jnp.asarray(q_from, jnp.float32), jnp.asarray(q_from + step, jnp.float32),
             jnp.zeros((batch, m, 6), jnp.int32), jnp.asarray(action, jnp.int32))
     edge_cost = jax.jit(jax.vmap(loop.edge_cost))

@@ -14,6 +14,8 @@ only help at nodes where it exceeds h_joint; this counts them.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -22,6 +24,7 @@ from scipy.sparse.csgraph import dijkstra
 
 import blindjax.robot as robot_lib
 from blindjax.loop import default_resolution
+from blindjax.planning import costs
 from blindjax.world import scenes as scene_lib
 
 # Max ratio of a shortest 26-connected grid path to the straight segment: max over unit d with
@@ -62,30 +65,32 @@ def check(domain: str = "pipes", n_scenes: int = 6, n_nodes: int = 2000, seed: i
     robot = robot_lib.ur10e()
     lever = float(np.max(np.asarray(robot.lever_arm)))
     sc = scene_lib.sample(domain, jax.random.key(seed), n_scenes)
-    res = np.asarray(default_resolution(robot, sc.grid))
-    origin, vs = np.asarray(sc.grid.origin), float(sc.grid.voxel_size)
-    shape = np.array(sc.grid.shape)
+    grid = sc.grid
+    res = np.asarray(default_resolution(robot, grid))
+    h_lattice = costs.make_heuristic(res)  # the planner's own heuristic, goal at z = 0
+    at_goal = SimpleNamespace(z_offset=jnp.zeros(6, jnp.int32))
 
     def flange(q):
-        p = np.asarray(robot_lib.flange_pose(robot, jnp.asarray(q, jnp.float32))[..., :3, 3])
-        return p, np.floor((p - origin) / vs).astype(int)
+        p = robot_lib.flange_pose(robot, jnp.asarray(q, jnp.float32))[..., :3, 3]
+        return np.asarray(p), grid.world_to_index(p)
 
     at_start, dominated, median_ratio = [], [], []
     for i in range(n_scenes):
         qs, qg = np.asarray(sc.q_start[i]), np.asarray(sc.q_goal[i])
         pg, cg = flange(qg)
-        dist = geodesic_lower_bound(~np.asarray(sc.known_occupancy[i]), vs, cg)
+        dist = geodesic_lower_bound(~np.asarray(sc.known_occupancy[i]), float(grid.voxel_size),
+                                    np.asarray(cg))
         rng = np.random.default_rng(i)
         u = rng.uniform(0.0, 1.0, (n_nodes, 1))
         jitter = rng.normal(0.0, 0.3, (n_nodes, 6)) * (rng.uniform(size=(n_nodes, 1)) < 0.5)
         q = np.vstack([qs[None], (1 - u) * qs + u * qg + jitter])
         p, c = flange(q)
-        inside = np.all((c >= 0) & (c < shape), axis=-1)
         d = np.linalg.norm(p - pg, axis=-1)  # outside the grid (or in a wall): straight line
-        d_geo = dist[tuple(np.clip(c, 0, shape - 1).T)]
-        d = np.where(inside & np.isfinite(d_geo), np.maximum(d, d_geo), d)
+        d_geo = dist[tuple(np.asarray(grid.clip(c)).T)]
+        d = np.where(np.asarray(grid.contains(c)) & np.isfinite(d_geo), np.maximum(d, d_geo), d)
         h_bfs = d / lever
-        h_joint = np.sum(np.round(np.abs(q - qg) / res) * res, axis=-1)
+        z = jnp.round((q - qg) / res).astype(jnp.int32)
+        h_joint = np.asarray(h_lattice(at_goal, q, z))
         ok = h_joint > 0
         at_start.append(float(h_bfs[0] / h_joint[0]))
         dominated.append(float(np.mean(h_bfs[1:] > h_joint[1:])))

@@ -30,6 +30,9 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 mkdir -p results/bench results/device/sweep "$JAX_COMPILATION_CACHE_DIR"
 SWEEP=results/device/sweep
+# A run cut short by its time limit still returns the bench JSON written so far.
+( while sleep 10; do cp results/bench/*.json "$OUT/" 2>/dev/null; done ) &
+copier=$!
 ok=1
 for st in $STAGES; do
   [ "$ok" = 1 ] || break
@@ -58,5 +61,7 @@ for st in $STAGES; do
   echo "== $st: $(($(date +%s) - t0)) s"
 done
 python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
+kill "$copier" 2>/dev/null
+rm -f "$OUT"/*.json
 tar czf "$OUT/results.tgz" results/bench results/device 2>/dev/null
 ls -la "$OUT"

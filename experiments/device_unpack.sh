@@ -6,11 +6,18 @@
 # their wall times are appended to its sweep_wall.txt, GPU bench JSON goes to results/bench/ and
 # the compilation cache to results/device/jax_cache (carry it next time). Then re-render with
 #   python -m experiments.tables results/tables/table1_sweep --out results/tables/table1 --paper
-# A job cut short has only the store's part files: it is skipped here; carry
+# A run cut short by its limit sends only the bench JSON written so far; that is copied. A
+# job cut short has only the store's part files: it is skipped here; carry
 # results/device/sweep back in the next run to resume it.
 set -euo pipefail
 src=${1:?usage: device_unpack.sh FILES_AT}
-[ -f "$src/results.tgz" ] || { echo "no results.tgz in $src" >&2; exit 1; }
+if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so far
+  ls "$src"/*.json >/dev/null 2>&1 || { echo "no results.tgz or bench JSON in $src" >&2; exit 1; }
+  for f in "$src"/*.json; do
+    case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
+  done
+  exit 0
+fi
 tmp=$(mktemp -d)
 tar xzf "$src/results.tgz" -C "$tmp"
 for j in "$tmp"/results/device/sweep/*/; do

@@ -249,13 +249,11 @@ class Loop:
 
     def plan(self, task: Task, belief: Belief, active: np.ndarray):
         lattice, z_goal = self.lattices(task, belief)
-        # Only the hypothesis slots in use are searched against (a power of two of them, so
-        # that at most log2(n_kappa) variants compile).
+        # Only the hypothesis slots and voxel slots in use are searched against (powers of two
+        # of them, so that few variants compile).
         used = int(np.max(np.asarray(belief.n_kappa)[active], initial=0))
         h = 0 if used == 0 else min(1 << (used - 1).bit_length(), self.config.n_kappa)
-        data = belief.data.replace(
-            z_offset=belief.z, kappa_idx=belief.data.kappa_idx[:, :h],
-            kappa_valid=belief.data.kappa_valid[:, :h], kappa_exact=belief.data.kappa_exact[:, :h])
+        data, _ = chs.pack_sets(belief.data.replace(z_offset=belief.z), h)
         return search.plan(
             lattice, self.edge_cost, data, z_goal, eps=self.config.eps,
             heuristic_fn=self.heuristic, pop_batch=self.config.pop_batch, capacity=self.config.capacity,

@@ -198,7 +198,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     for n_k in kappas:
         data = _hypotheses(grid, robot, task, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
-        data = data.replace(z_offset=belief.z)
+        data, voxel_slots = chs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop
 
         def run(sl, data=data, compact_to=8, pop=cfg.pop_batch):
             lat = jax.tree.map(lambda x: x[sl], lattice)
@@ -233,7 +233,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
                 "status_counts": _status_counts(st),
                 "expansions_median": float(np.median(np.asarray(rb.expansions)))}
         results.append({
-            "n_kappa": n_k, "sets_mean": float(sets[:batch].mean()),
+            "n_kappa": n_k, "sets_mean": float(sets[:batch].mean()), "voxel_slots": voxel_slots,
             "batch": 1, "single_pop_batch": single_pop_batch,
             "plan_median_ms": 1e3 * float(np.median(single)),
             "plan_p95_ms": 1e3 * float(np.percentile(single, 95)),
@@ -278,8 +278,9 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     rows = []
     for n_k in kappas:
         data = _hypotheses(sc.grid, robot, task, n_k, jax.random.key(n_k))
-        data = jax.tree.map(lambda x: x[s], data)
-        rows.append({"n_kappa": n_k, "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
+        data, voxel_slots = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
+        rows.append({"n_kappa": n_k, "voxel_slots": voxel_slots,
+                     "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
     return _write(f"plan_step_{domain}", {
         "domain": domain, "batch": batch, "pop_batch": pop_batch, "edges_per_scene": m,
         "note": "one call of the edge cost on a step's successors (no search); the sets are "

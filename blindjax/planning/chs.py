@@ -60,3 +60,18 @@ def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
         invalid_action=data.invalid_action.at[slot].set(jnp.int32(action)),
         invalid_valid=data.invalid_valid.at[slot].set(True),
     )
+
+
+def pack_sets(data: CostData, n_sets: int) -> tuple[CostData, int]:
+    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, and
+    trim the voxel axis to the largest set rounded up to a power of two (at most log2(K) shapes
+    compile). Counts are unchanged: dropped slots are invalid. Returns (data, kept voxel slots).
+    """
+    valid = data.kappa_valid[..., :n_sets, :]
+    order = jnp.argsort(~valid, axis=-1, stable=True)
+    idx = jnp.take_along_axis(data.kappa_idx[..., :n_sets, :, :], order[..., None], axis=-2)
+    valid = jnp.take_along_axis(valid, order, axis=-1)
+    largest = int(jnp.max(jnp.sum(valid, axis=-1), initial=0))
+    k = min(1 << max(largest - 1, 0).bit_length(), valid.shape[-1])
+    return data.replace(kappa_idx=idx[..., :k, :], kappa_valid=valid[..., :k],
+                        kappa_exact=data.kappa_exact[..., :n_sets]), k

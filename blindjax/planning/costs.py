@@ -33,7 +33,7 @@ class CostConfig:
     cells. cmax_penalty: CMAX weight. occupied_threshold: Ŵ-only pruning level (0.8 in the paper).
     n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the last
     `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of those
-    sphere samples (the nearest to each κ) are tested — both give a lower bound of the full
+    sphere samples (the nearest to any κ's box) are tested — both give a lower bound of the full
     count, so CHS never prunes on it falsely.
     """
 
@@ -45,7 +45,7 @@ class CostConfig:
     occupied_threshold: float = 0.8
     n_samples: int = 4
     count_samples: int = 2
-    count_near: int = 8
+    count_near: int = 16
 
     def __post_init__(self):
         if self.planner not in PLANNERS:
@@ -109,29 +109,31 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
     """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
 
     spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K).
-    Only the n_near samples closest to κ_h's bounding box are tested against its voxels (the
-    world module's voxelization rule, exactly). When more than n_near samples reach the box the
-    result is a lower bound of the count, so P(valid) is never under-estimated to 0.
+    Each edge keeps the n_near samples closest to any set's bounding box (one selection shared by
+    all sets) and tests them against every set's voxels (the world module's voxelization rule,
+    exactly). When more than n_near samples reach some box the result is a lower bound of the
+    count, so P(valid) is never under-estimated to 0.
     """
     c, r = spheres[..., :3], spheres[..., 3]
     g = grid.world_to_index(c)
     reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
     reach2 = reach * reach
-    n_near = min(n_near, spheres.shape[-2])
+    big = jnp.int32(1 << 20)
+    lo = jnp.min(jnp.where(kappa_valid[..., None], kappa_idx, big), axis=1)  # (H, 3)
+    hi = jnp.max(jnp.where(kappa_valid[..., None], kappa_idx, -big), axis=1)
+    score = jnp.full(reach.shape, jnp.inf)  # squared gap to the nearest box minus reach^2
+    for h in range(kappa_idx.shape[0]):
+        gap = jnp.maximum(jnp.maximum(lo[h] - g, g - hi[h]), 0)
+        score = jnp.minimum(score, jnp.sum(gap * gap, axis=-1).astype(jnp.float32) - reach2)
+    neg, sel = jax.lax.top_k(-score, min(n_near, spheres.shape[-2]))
+    gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
+    rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
 
     def one(idx, valid):
-        big = jnp.int32(1 << 20)
-        lo = jnp.min(jnp.where(valid[:, None], idx, big), axis=0)
-        hi = jnp.max(jnp.where(valid[:, None], idx, -big), axis=0)
-        gap = jnp.maximum(jnp.maximum(lo - g, g - hi), 0).astype(jnp.float32)
-        score = jnp.linalg.norm(gap, axis=-1) - reach  # <= 0: the sample can reach the box
-        neg, sel = jax.lax.top_k(-score, n_near)
-        gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
-        rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
         # One sample at a time in exact int32 arithmetic: the (M, K) test fuses, where a
-        # (M, K, n, 3) float difference array would be built in memory (7x slower on a CPU).
+        # (M, K, n, 3) difference array would be built in memory (7x slower on a CPU).
         inside = jnp.zeros((g.shape[0], idx.shape[0]), bool)
-        for k in range(n_near):
+        for k in range(sel.shape[-1]):
             d = idx[None] - gs[:, None, k, :]
             inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
         return jnp.sum(inside & valid[None] & grid.contains(idx)[None], axis=-1,

@@ -35,19 +35,50 @@ def random_world(rng, n_pipes=6):
 def test_kappa_counts_equal_the_world_swept_count():
     rng = np.random.default_rng(0)
     q0, q1, _ = random_edges(rng, 24)
-    kappa = np.argwhere(rng.random(GRID.shape) < 0.01)[:300].astype(np.int32)
-    valid = rng.random(len(kappa)) < 0.9
+    # three sets: two scattered over the grid, one in a small box (with invalid slots)
+    small = np.argwhere(rng.random((8, 8, 8)) < 0.3)[:100] + np.array([10, 28, 12])
+    kappa = np.stack([np.argwhere(rng.random(GRID.shape) < 0.01)[:300],
+                      np.argwhere(rng.random(GRID.shape) < 0.01)[-300:],
+                      np.resize(small, (300, 3))]).astype(np.int32)
+    valid = rng.random(kappa.shape[:2]) < 0.9
+    valid[2, len(small):] = False
     t = np.array([0.5, 1.0], np.float32)[:, None]
     spheres = R.link_spheres(ROBOT, (1 - t) * q0[:, None] + t * q1[:, None]).reshape(24, -1, 4)
-    ours = np.asarray(costs.kappa_counts(GRID, spheres, W.swept_margin(GRID), kappa[None],
-                                         valid[None], n_near=spheres.shape[1]))[:, 0]
+    margin = W.swept_margin(GRID)
+    ours = np.asarray(costs.kappa_counts(GRID, spheres, margin, kappa, valid,
+                                         n_near=spheres.shape[1]))
     for i in range(24):
-        ref = W.sphere_count(GRID, spheres[i], W.swept_margin(GRID), kappa, valid)
-        assert ours[i] == int(ref)
+        for h in range(3):
+            ref = W.sphere_count(GRID, spheres[i], margin, kappa[h], valid[h])
+            assert ours[i, h] == int(ref), (i, h)
+    assert np.all(ours.sum(axis=0) > 0)
     # fewer tested samples can only lower the count (never prune falsely)
-    few = np.asarray(costs.kappa_counts(GRID, spheres, W.swept_margin(GRID), kappa[None],
-                                        valid[None], n_near=4))[:, 0]
-    assert np.all(few <= ours)
+    few = np.asarray(costs.kappa_counts(GRID, spheres, margin, kappa, valid, n_near=4))
+    assert np.all(few <= ours) and np.any(few < ours)
+
+
+def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
+    rng = np.random.default_rng(5)
+    data = costs.empty_cost_data(GRID, 4, 64, 1)
+    idx = rng.integers(0, 40, (4, 64, 3)).astype(np.int32)
+    valid = rng.random((4, 64)) < 0.2  # holes, as subtract_free leaves them
+    valid[3] = False
+    data = data.replace(kappa_idx=jnp.asarray(idx), kappa_valid=jnp.asarray(valid))
+    packed, k = chs.pack_sets(data, 3)
+    largest = valid[:3].sum(axis=1).max()
+    assert k >= largest and k < 2 * largest and k & (k - 1) == 0
+    assert packed.kappa_idx.shape == (3, k, 3) and packed.kappa_exact.shape == (3,)
+    for h in range(3):
+        assert np.all(np.asarray(packed.kappa_valid[h]) == (np.arange(k) < valid[h].sum()))
+        got = {tuple(v) for v in np.asarray(packed.kappa_idx[h])[np.asarray(packed.kappa_valid[h])]}
+        assert got == {tuple(v) for v in idx[h][valid[h]]}
+    q0, q1, _ = random_edges(rng, 16)
+    spheres = R.link_spheres(ROBOT, q1)
+    margin = W.swept_margin(GRID)
+    before = costs.kappa_counts(GRID, spheres, margin, data.kappa_idx[:3], data.kappa_valid[:3], 99)
+    after = costs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99)
+    np.testing.assert_array_equal(np.asarray(before), np.asarray(after))
+    assert chs.pack_sets(data, 0)[0].kappa_idx.shape == (0, 1, 3)
 
 
 def test_chs_validity_is_the_product_formula():

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax.planning.costs import CostData
+from blindjax.planning.costs import CostData, flatten_sets
 from blindjax.world import VoxelGrid, sphere_voxels, swept_margin
 
 
@@ -63,15 +63,23 @@ def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
 
 
 def pack_sets(data: CostData, n_sets: int) -> tuple[CostData, int]:
-    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, and
-    trim the voxel axis to the largest set rounded up to a power of two (at most log2(K) shapes
-    compile). Counts are unchanged: dropped slots are invalid. Returns (data, kept voxel slots).
+    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, trim
+    the voxel axis to the largest set and list all sets' voxels in `flat_idx`/`flat_set`, each
+    rounded up to a power of two (few shapes compile). Counts are unchanged: dropped slots are
+    invalid. Returns (data, kept voxel slots per set).
     """
     valid = data.kappa_valid[..., :n_sets, :]
     order = jnp.argsort(~valid, axis=-1, stable=True)
     idx = jnp.take_along_axis(data.kappa_idx[..., :n_sets, :, :], order[..., None], axis=-2)
     valid = jnp.take_along_axis(valid, order, axis=-1)
-    largest = int(jnp.max(jnp.sum(valid, axis=-1), initial=0))
-    k = min(1 << max(largest - 1, 0).bit_length(), valid.shape[-1])
-    return data.replace(kappa_idx=idx[..., :k, :], kappa_valid=valid[..., :k],
-                        kappa_exact=data.kappa_exact[..., :n_sets]), k
+    sizes = jnp.sum(valid, axis=-1)
+    k = _pow2_at_least(int(jnp.max(sizes, initial=0)), valid.shape[-1])
+    p = _pow2_at_least(int(jnp.max(jnp.sum(sizes, axis=-1), initial=0)), n_sets * k)
+    idx, valid = idx[..., :k, :], valid[..., :k]
+    flat_idx, flat_set = flatten_sets(idx, valid, p)
+    return data.replace(kappa_idx=idx, kappa_valid=valid, kappa_exact=data.kappa_exact[..., :n_sets],
+                        flat_idx=flat_idx, flat_set=flat_set), k
+
+
+def _pow2_at_least(n: int, cap: int) -> int:
+    return max(min(1 << max(n - 1, 0).bit_length(), cap), 0)

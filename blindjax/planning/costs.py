@@ -73,6 +73,9 @@ class CostData:
     invalid_z: (E, D) int32 lattice vertices (absolute: z of the trial's first lattice) of
       attempted and invalidated edges with invalid_action (E,) int32, invalid_valid (E,) bool.
     z_offset: (D,) int32 absolute z of the current search lattice's vertex 0.
+    flat_idx (P, 3) int32, flat_set (P,) int32: the valid voxels of all sets as one list with
+      each voxel's set (-1: an empty slot), made by chs.pack_sets so that the CHS count does not
+      test padding; None: the (H, K) slots are flattened as they are.
     """
 
     known_dist: jax.Array
@@ -84,6 +87,21 @@ class CostData:
     invalid_action: jax.Array
     invalid_valid: jax.Array
     z_offset: jax.Array
+    flat_idx: jax.Array | None = None
+    flat_set: jax.Array | None = None
+
+
+def flatten_sets(kappa_idx, kappa_valid, size: int | None = None):
+    """(..., H, K, 3), (..., H, K) -> flat_idx (..., P, 3), flat_set (..., P): the valid voxels
+    first (in set order), each with its set's index, -1 for the empty slots; P = size or H*K."""
+    h, k = kappa_valid.shape[-2:]
+    lead = kappa_valid.shape[:-2]
+    valid = kappa_valid.reshape(lead + (h * k,))
+    sets = jnp.broadcast_to(jnp.repeat(jnp.arange(h, dtype=jnp.int32), k), valid.shape)
+    order = jnp.argsort(~valid, axis=-1, stable=True)[..., :h * k if size is None else size]
+    idx = jnp.take_along_axis(kappa_idx.reshape(lead + (h * k, 3)), order[..., None], axis=-2)
+    return idx, jnp.where(jnp.take_along_axis(valid, order, -1),
+                          jnp.take_along_axis(sets, order, -1), -1)
 
 
 def chs_validity(counts, sizes, exact):
@@ -105,15 +123,19 @@ def cmax_penalty(z_from, action, invalid_z, invalid_action, invalid_valid, delta
     return jnp.max(jnp.where(near, inv_d, 0.0), axis=-1, initial=0.0)
 
 
-def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int):
+def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int,
+                 flat_idx=None, flat_set=None):
     """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
 
-    spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K).
+    spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K);
+    flat_idx, flat_set: the same voxels as one list (`flatten_sets`; made here when None).
     Each edge keeps the n_near samples closest to any set's bounding box (one selection shared by
-    all sets) and tests them against every set's voxels (the world module's voxelization rule,
-    exactly). When more than n_near samples reach some box the result is a lower bound of the
-    count, so P(valid) is never under-estimated to 0.
+    all sets) and tests them against every listed voxel (the world module's voxelization rule,
+    exactly); a one-hot product sums the hits per set. When more than n_near samples reach some
+    box the result is a lower bound of the count, so P(valid) is never under-estimated to 0.
     """
+    if flat_idx is None:
+        flat_idx, flat_set = flatten_sets(kappa_idx, kappa_valid)
     c, r = spheres[..., :3], spheres[..., 3]
     g = grid.world_to_index(c)
     reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
@@ -128,18 +150,17 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
     neg, sel = jax.lax.top_k(-score, min(n_near, spheres.shape[-2]))
     gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
     rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
-
-    def one(idx, valid):
-        # One sample at a time in exact int32 arithmetic: the (M, K) test fuses, where a
-        # (M, K, n, 3) difference array would be built in memory (7x slower on a CPU).
-        inside = jnp.zeros((g.shape[0], idx.shape[0]), bool)
-        for k in range(sel.shape[-1]):
-            d = idx[None] - gs[:, None, k, :]
-            inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
-        return jnp.sum(inside & valid[None] & grid.contains(idx)[None], axis=-1,
-                       dtype=jnp.int32)
-
-    return jax.lax.map(lambda a: one(*a), (kappa_idx, kappa_valid)).T
+    # One sample at a time in exact int32 arithmetic: the (M, P) test fuses, where a
+    # (M, P, n, 3) difference array would be built in memory (7x slower on a CPU).
+    inside = jnp.zeros((g.shape[0], flat_idx.shape[0]), bool)
+    for k in range(sel.shape[-1]):
+        d = flat_idx[None] - gs[:, None, k, :]
+        inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
+    inside &= (flat_set >= 0) & grid.contains(flat_idx)
+    member = flat_set[:, None] == jnp.arange(kappa_idx.shape[0])  # (P, H)
+    counts = jnp.dot(inside.astype(jnp.float32), member.astype(jnp.float32),
+                     precision=jax.lax.Precision.HIGHEST)  # sums of 0/1: exact in float32
+    return counts.astype(jnp.int32)
 
 
 def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
@@ -165,7 +186,7 @@ def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
         if config.planner == "chs":
             tail = spheres[:, n - n_count:].reshape(spheres.shape[0], -1, 4)
             count = kappa_counts(grid, tail, margin, data.kappa_idx, data.kappa_valid,
-                                 config.count_near)
+                                 config.count_near, data.flat_idx, data.flat_set)
             sizes = jnp.sum(data.kappa_valid, axis=-1)
             p_valid = chs_validity(count, sizes, data.kappa_exact)
             infeasible |= p_valid <= 0.0
@@ -224,6 +245,6 @@ def level_distance_fields(grid: VoxelGrid, occupancy_estimate, distance_fn) -> j
 
 __all__ = [
     "PLANNERS", "OCCUPANCY_LEVELS", "CostConfig", "CostData", "chs_validity", "cmax_penalty",
-    "kappa_counts",
+    "kappa_counts", "flatten_sets",
     "make_edge_cost", "make_heuristic", "empty_cost_data", "level_distance_fields",
 ]

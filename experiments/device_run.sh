@@ -9,7 +9,8 @@
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
-# Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place.
+# Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place
+# (results.tgz, jax_cache.tgz and loose copies of the bench JSON come back in $OUT).
 # BATCH (env, default 200) sets the sweep's batch_size: a job stores each finished batch, so a
 # smaller batch loses less to a deadline (and gives each batched plan more steps in 5 s).
 set -uo pipefail
@@ -30,8 +31,11 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 mkdir -p results/bench results/device/sweep "$JAX_COMPILATION_CACHE_DIR"
 SWEEP=results/device/sweep
-# A run cut short by its time limit still returns the bench JSON written so far.
-( while sleep 10; do cp results/bench/*.json "$OUT/" 2>/dev/null; done ) &
+# A run cut short by its time limit still returns the bench JSON written so far (only the
+# files this run wrote: at most 8 files come back).
+stamp=$(mktemp)
+fresh() { find results/bench -name '*.json' -newer "$stamp" -exec cp {} "$OUT/" \; ; }
+( while sleep 10; do fresh; done ) &
 copier=$!
 ok=1
 for st in $STAGES; do
@@ -62,6 +66,9 @@ for st in $STAGES; do
 done
 python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
 kill "$copier" 2>/dev/null
-rm -f "$OUT"/*.json
-tar czf "$OUT/results.tgz" results/bench results/device 2>/dev/null
+fresh
+# Files come back only under 16 MiB each: the compilation cache travels in its own archive.
+tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache results/bench results/device 2>/dev/null
+tar czf "$OUT/jax_cache.tgz" results/device/jax_cache 2>/dev/null
+[ "$(stat -c %s "$OUT/jax_cache.tgz")" -lt 16000000 ] || { echo "jax_cache.tgz over 16 MB: left"; rm "$OUT/jax_cache.tgz"; }
 ls -la "$OUT"

@@ -20,6 +20,7 @@ if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so
 fi
 tmp=$(mktemp -d)
 tar xzf "$src/results.tgz" -C "$tmp"
+[ -f "$src/jax_cache.tgz" ] && tar xzf "$src/jax_cache.tgz" -C "$tmp"
 for j in "$tmp"/results/device/sweep/*/; do
   [ -d "$j" ] || continue
   n=$(basename "$j")

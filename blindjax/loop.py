@@ -253,7 +253,7 @@ class Loop:
         # of them, so that few variants compile).
         used = int(np.max(np.asarray(belief.n_kappa)[active], initial=0))
         h = 0 if used == 0 else min(1 << (used - 1).bit_length(), self.config.n_kappa)
-        data, _ = chs.pack_sets(belief.data.replace(z_offset=belief.z), h)
+        data = chs.pack_sets(belief.data.replace(z_offset=belief.z), h)
         return search.plan(
             lattice, self.edge_cost, data, z_goal, eps=self.config.eps,
             heuristic_fn=self.heuristic, pop_batch=self.config.pop_batch, capacity=self.config.capacity,

@@ -130,8 +130,7 @@ def _hypotheses(grid, robot, task: Task, n: int, key) -> costs.CostData:
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), data)
     data = data.replace(known_dist=task.known_dist)
     if n == 0:
-        return data.replace(kappa_idx=data.kappa_idx[:, :0], kappa_valid=data.kappa_valid[:, :0],
-                            kappa_exact=data.kappa_exact[:, :0])
+        return data  # one empty slot; chs.pack_sets(data, 0) drops it
     margin = world.swept_margin(grid)
     n_try, n_walk = 256, 48
     region = task.unknown
@@ -198,7 +197,8 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     for n_k in kappas:
         data = _hypotheses(grid, robot, task, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
-        data, voxel_slots = chs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop
+        data = chs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop does
+        voxel_slots = data.kappa_idx.shape[-2]
 
         def run(sl, data=data, compact_to=8, pop=cfg.pop_batch):
             lat = jax.tree.map(lambda x: x[sl], lattice)
@@ -278,8 +278,8 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     rows = []
     for n_k in kappas:
         data = _hypotheses(sc.grid, robot, task, n_k, jax.random.key(n_k))
-        data, voxel_slots = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
-        rows.append({"n_kappa": n_k, "voxel_slots": voxel_slots,
+        data = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
+        rows.append({"n_kappa": n_k, "voxel_slots": data.kappa_idx.shape[-2],
                      "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
     return _write(f"plan_step_{domain}", {
         "domain": domain, "batch": batch, "pop_batch": pop_batch, "edges_per_scene": m,

@@ -11,11 +11,15 @@
 # results/device/sweep back in the next run to resume it.
 set -euo pipefail
 src=${1:?usage: device_unpack.sh FILES_AT}
-if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so far
-  ls "$src"/*.json >/dev/null 2>&1 || { echo "no results.tgz or bench JSON in $src" >&2; exit 1; }
-  for f in "$src"/*.json; do
+gpu_bench() {  # copy the non-CPU bench JSON of folder $1 to results/bench/
+  for f in "$1"/*.json; do
+    [ -f "$f" ] || continue
     case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
   done
+}
+if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so far
+  ls "$src"/*.json >/dev/null 2>&1 || { echo "no results.tgz or bench JSON in $src" >&2; exit 1; }
+  gpu_bench "$src"
   exit 0
 fi
 tmp=$(mktemp -d)
@@ -33,9 +37,7 @@ done
 if [ -f "$tmp/results/device/sweep_wall.txt" ]; then
   cat "$tmp/results/device/sweep_wall.txt" >> results/tables/table1_sweep/sweep_wall.txt
 fi
-for f in "$tmp"/results/bench/*.json; do
-  case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
-done
+gpu_bench "$tmp/results/bench"
 if [ -d "$tmp/results/device/jax_cache" ]; then
   mkdir -p results/device/jax_cache && cp -r "$tmp/results/device/jax_cache/." results/device/jax_cache/
 fi

@@ -22,7 +22,7 @@ from tqdm import tqdm
 
 import blindjax.robot as robot_lib
 from blindjax.loop import Loop, LoopConfig, Task, scene_mesh, task_of
-from blindjax.planning import costs, search
+from blindjax.planning import chs, costs, search
 from blindjax.sim.geometric import ExecutionConfig
 from blindjax.world import scenes as scene_lib
 from experiments.config import CONFIG_DIR, RunSpec, resume_key, to_spec
@@ -92,10 +92,7 @@ class Job:
         b = task.q_start.shape[0]
         task = self.loop.place(task)
         belief = self.loop.init_belief(task)
-        data = belief.data.replace(known_dist=task.true_dist, z_offset=belief.z,
-                                   kappa_idx=belief.data.kappa_idx[:, :0],
-                                   kappa_valid=belief.data.kappa_valid[:, :0],
-                                   kappa_exact=belief.data.kappa_exact[:, :0])
+        data = chs.pack_sets(belief.data.replace(known_dist=task.true_dist, z_offset=belief.z), 0)
         lattice, z_goal = self.loop.lattices(task, belief)
         cfg = self.loop.config
         res = search.plan(lattice, self.loop.edge_cost, data, z_goal, eps=cfg.eps,

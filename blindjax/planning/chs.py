@@ -62,11 +62,11 @@ def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
     )
 
 
-def pack_sets(data: CostData, n_sets: int) -> tuple[CostData, int]:
+def pack_sets(data: CostData, n_sets: int) -> CostData:
     """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, trim
     the voxel axis to the largest set and list all sets' voxels in `flat_idx`/`flat_set`, each
     rounded up to a power of two (few shapes compile). Counts are unchanged: dropped slots are
-    invalid. Returns (data, kept voxel slots per set).
+    invalid.
     """
     valid = data.kappa_valid[..., :n_sets, :]
     order = jnp.argsort(~valid, axis=-1, stable=True)
@@ -78,8 +78,8 @@ def pack_sets(data: CostData, n_sets: int) -> tuple[CostData, int]:
     idx, valid = idx[..., :k, :], valid[..., :k]
     flat_idx, flat_set = flatten_sets(idx, valid, p)
     return data.replace(kappa_idx=idx, kappa_valid=valid, kappa_exact=data.kappa_exact[..., :n_sets],
-                        flat_idx=flat_idx, flat_set=flat_set), k
+                        flat_idx=flat_idx, flat_set=flat_set)
 
 
 def _pow2_at_least(n: int, cap: int) -> int:
-    return max(min(1 << max(n - 1, 0).bit_length(), cap), 0)
+    return min(1 << max(n - 1, 0).bit_length(), cap)

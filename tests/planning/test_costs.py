@@ -64,7 +64,8 @@ def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
     valid = rng.random((4, 64)) < 0.2  # holes, as subtract_free leaves them
     valid[3] = False
     data = data.replace(kappa_idx=jnp.asarray(idx), kappa_valid=jnp.asarray(valid))
-    packed, k = chs.pack_sets(data, 3)
+    packed = chs.pack_sets(data, 3)
+    k = packed.kappa_idx.shape[-2]
     largest = valid[:3].sum(axis=1).max()
     assert k >= largest and k < 2 * largest and k & (k - 1) == 0
     assert packed.kappa_idx.shape == (3, k, 3) and packed.kappa_exact.shape == (3,)
@@ -78,7 +79,7 @@ def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
     before = costs.kappa_counts(GRID, spheres, margin, data.kappa_idx[:3], data.kappa_valid[:3], 99)
     after = costs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99)
     np.testing.assert_array_equal(np.asarray(before), np.asarray(after))
-    assert chs.pack_sets(data, 0)[0].kappa_idx.shape == (0, 1, 3)
+    assert chs.pack_sets(data, 0).kappa_idx.shape == (0, 1, 3)
 
 
 def test_chs_validity_is_the_product_formula():

@@ -40,3 +40,19 @@ def check_finite(name: str, value) -> None:
     """Raise ValueError naming the first non-finite entry of `value` when it is concrete."""
     if is_concrete(value):
         as_array(name, value)
+
+
+class ConfigError(ValueError):
+    """A setting out of range: `field` (the dataclass field's name), `value`, what it `need`s.
+
+    Raised by the library's frozen config dataclasses; the Hydra runner prefixes the config
+    group, so a user reads e.g. `config key planner.eps=0.5: must be >= 1`.
+    """
+
+    def __init__(self, field: str, value, need: str):
+        self.field, self.value, self.need = field, value, need
+        super().__init__(f"{field}={value!r}: must be {need}")
+
+
+def config_error(field: str, value, need: str) -> ConfigError:
+    return ConfigError(field, value, need)

@@ -1,9 +1,16 @@
 """The plan–execute loop (the paper's equation 1) over a batch of scenes.
 
-plan → execute → localize → update → predict → replan, until the goal is reached, the iteration
-limit passes, or planning fails or times out. Every stage is a batched pure function; this module
-only composes them and keeps the per-scene bookkeeping. Finished scenes are masked: they keep
-their state and stop accruing time.
+predict → plan → execute → localize → update → ..., until the goal is reached, the iteration
+limit passes, or planning fails. The stages come in from outside, each selected by a registry:
+
+    stage     protocol (B scenes leading)                                  registry
+    execute   Executor(paths, n_vertices, world, keys) -> Execution        blindjax.sim
+    localize  Localizer(execution, known_free, keys) -> ContactEstimate    blindjax.contact
+    predict   Predictor(partial_maps, keys) -> estimates                   blindjax.occupancy
+
+This module composes them and keeps the per-scene bookkeeping; it reads what a robot can
+observe (`Execution` without its `truth`) and the contact estimate, never the true world.
+Finished scenes are masked: they keep their state and stop accruing time.
 """
 
 from __future__ import annotations
@@ -19,25 +26,35 @@ from flax import struct
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import blindjax.robot as robot_lib
+from blindjax.contact import ContactEstimate, Localizer
+from blindjax.errors import config_error
+from blindjax.occupancy import NoPredictor, Predictor, check_prediction, reimpose_known
 from blindjax.planning import chs, costs, search
 from blindjax.planning.lattice import Lattice
-from blindjax.sim.geometric import ExecutionConfig, make_executor
+from blindjax.sim import Execution, Executor
 from blindjax.world import VoxelGrid, distance_field, lever_arms
 
-FAILURES = ("", "max_iters", "plan_timeout", "no_path", "error")
-Predictor = Callable[[jax.Array], jax.Array]  # partial maps (B, X', Y', Z') -> estimates
-
-
-def no_predictor(partial_maps: jax.Array) -> jax.Array:
-    """`predictor=none`: the partial map itself is the occupancy estimate."""
-    return partial_maps
+FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
+_FAILURE_OF_STATUS = ((search.NO_PATH, "no_path"), (search.TIMEOUT, "plan_timeout"),
+                      (search.CAPACITY, "plan_capacity"))
 
 
 @dataclasses.dataclass(frozen=True)
 class LoopConfig:
-    """Static settings of the loop (defaults are the paper's setup; see conf/).
+    """Settings of the loop and its Weighted A* (the `loop:` section of conf/; defaults are
+    the paper's setup where it gives one).
 
+    max_iters: a trial fails after this many plan–execute iterations (paper: 20).
+    plan_timeout_s: wall-clock limit of one plan call (paper: 5 s).
+    eps: WA* heuristic weight; the paper does not give it; 2 trades cost for speed.
+    pop_batch: nodes popped and expanded per search step and scene (256+ on a GPU).
+    capacity: node-table slots per scene; a full table ends the search (`plan_capacity`).
+      A batched pop adds up to pop_batch * 12 nodes per step and advances about one edge:
+      2^16 suits pop_batch 64, pop_batch 256 needs 2^19.
+    path_max: longest path (vertices) a plan returns.
+    n_kappa: CHS hypothesis slots per scene (one per contact); kappa_capacity: voxels per set.
     resolution: (6,) lattice step per joint (rad); None = `default_resolution(robot, grid)`.
+    cost: the planner variant's cost model (`planner:` in conf/).
     """
 
     max_iters: int = 20
@@ -50,17 +67,27 @@ class LoopConfig:
     kappa_capacity: int = 128
     resolution: tuple[float, ...] | None = None
     cost: costs.CostConfig = costs.CostConfig()
-    execution: ExecutionConfig = ExecutionConfig()
 
     def __post_init__(self):
         if self.max_iters < 1:
-            raise ValueError(f"max_iters must be >= 1, got {self.max_iters}")
-        if not self.plan_timeout_s > 0:
-            raise ValueError(f"plan_timeout_s must be positive, got {self.plan_timeout_s}")
-        if self.eps < 1:
-            raise ValueError(f"eps must be >= 1, got {self.eps}")
-        if self.resolution is not None and (len(self.resolution) != 6 or min(self.resolution) <= 0):
-            raise ValueError(f"resolution must be 6 positive floats, got {self.resolution}")
+            raise config_error("max_iters", self.max_iters, ">= 1")
+        if not (self.plan_timeout_s > 0 and np.isfinite(self.plan_timeout_s)):
+            raise config_error("plan_timeout_s", self.plan_timeout_s, "finite and > 0")
+        if not (self.eps >= 1 and np.isfinite(self.eps)):
+            raise config_error("eps", self.eps, "finite and >= 1 (the WA* weight)")
+        if self.pop_batch < 1:
+            raise config_error("pop_batch", self.pop_batch, ">= 1")
+        if self.capacity < self.pop_batch:
+            raise config_error("capacity", self.capacity, f">= pop_batch ({self.pop_batch})")
+        for name in ("path_max", "n_kappa", "kappa_capacity"):
+            if getattr(self, name) < 2:
+                raise config_error(name, getattr(self, name), ">= 2")
+        if self.resolution is not None:
+            res = tuple(float(r) for r in self.resolution)
+            if len(res) != 6 or not all(r > 0 and np.isfinite(r) for r in res):
+                raise config_error("resolution", self.resolution,
+                                   "6 positive radians (one per joint) or null (the default)")
+            object.__setattr__(self, "resolution", res)
 
 
 def default_resolution(robot: robot_lib.Robot, grid: VoxelGrid) -> np.ndarray:
@@ -77,13 +104,13 @@ def default_resolution(robot: robot_lib.Robot, grid: VoxelGrid) -> np.ndarray:
 
 @struct.dataclass(frozen=True)
 class Task:
-    """The scenes a loop runs (B leading on every array; the grid is shared).
+    """What the planner knows of B scenes (B leading on every array; the grid is shared).
 
-    true_dist / known_dist: (B, X, Y, Z) distance fields of the ground truth and of the known
-    occupancy; unknown: (X, Y, Z) bool mask of the unknown region; q_start / q_goal: (B, 6).
+    known_dist: (B, X, Y, Z) distance fields of the known occupancy (the cabinet's walls);
+    unknown: (X, Y, Z) bool mask of the unknown region; q_start / q_goal: (B, 6). What the
+    unknown region holds reaches only the execution backend, through its own world handle.
     """
 
-    true_dist: jax.Array
     known_dist: jax.Array
     unknown: jax.Array
     q_start: jax.Array
@@ -93,11 +120,15 @@ class Task:
 _distance_fields = jax.jit(jax.vmap(distance_field, in_axes=(None, 0)))
 
 
-def task_of(scenes) -> Task:
-    """The Task of a batch of `blindjax.world.scenes.Scenes`: the distance fields of its true
-    and known occupancy (computed on the device), its unknown region, start and goal."""
-    return Task(true_dist=_distance_fields(scenes.grid, jnp.asarray(scenes.occupancy)),
-                known_dist=_distance_fields(scenes.grid, jnp.asarray(scenes.known_occupancy)),
+def task_of(scenes, full_knowledge: bool = False) -> Task:
+    """The Task of a batch of `blindjax.world.scenes.Scenes`: the distance fields of its known
+    occupancy (computed on the device), its unknown region, start and goal.
+
+    full_knowledge: take the true occupancy as known (the solvability filter's question: is
+    there a path in G when every obstacle is known?).
+    """
+    occ = scenes.occupancy if full_knowledge else scenes.known_occupancy
+    return Task(known_dist=_distance_fields(scenes.grid, jnp.asarray(occ)),
                 unknown=jnp.asarray(scenes.unknown_mask()),
                 q_start=jnp.asarray(scenes.q_start, jnp.float32),
                 q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
@@ -185,26 +216,34 @@ def _pad_scenes(tree, n: int):
 
 
 class Loop:
-    """Builds the jitted stages for one grid, robot and configuration, then runs batches."""
+    """Builds the jitted stages for one grid, robot and configuration, then runs batches.
+
+    executor, localizer, predictor: the stages (`blindjax.sim.make_backend`,
+    `blindjax.contact.make_localizer`, `blindjax.occupancy.make_predictor`; predictor None =
+    `predictor=none`).
+    mesh: split the scenes of each batch across its devices (`scene_mesh()`); batches are
+    padded to a multiple of the device count. None = the default device only.
+    """
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: LoopConfig,
-                 unknown_offset: tuple[int, int, int], unknown_shape: tuple[int, int, int],
-                 predictor: Predictor = no_predictor, mesh: Mesh | None = None):
-        """mesh: split the scenes of each batch across its devices (`scene_mesh()`); batches
-        are padded to a multiple of the device count. None = the default device only."""
+                 unknown_offset: tuple[int, int, int], unknown_shape: tuple[int, int, int], *,
+                 executor: Executor, localizer: Localizer, predictor: Predictor | None = None,
+                 mesh: Mesh | None = None):
         self.grid, self.robot, self.config = grid, robot, config
+        predictor = NoPredictor() if predictor is None else predictor
+        self.executor, self.localizer, self.predictor = executor, localizer, predictor
         self.mesh = mesh
         self.offset, self.shape = tuple(unknown_offset), tuple(unknown_shape)
-        self.predictor = predictor
         res = config.resolution or default_resolution(robot, grid)
         self.resolution = np.asarray(res, np.float64)
-        self.edge_cost = costs.make_edge_cost(grid, robot, config.cost)
+        self.edge_cost = costs.make_edge_cost(grid, robot, config.cost, predictor.informative)
         self.heuristic = costs.make_heuristic(self.resolution)
-        self._execute = jax.jit(jax.vmap(make_executor(grid, robot, config.execution)))
+        self.uses_estimate = config.cost.uses_occupancy(predictor.informative)
         self._update = jax.jit(jax.vmap(self._update_one))
+        self._partial = jax.jit(jax.vmap(partial_map, in_axes=(0, 0, None)))
+        self._reimpose = jax.jit(self._reimpose_crop)
         self._levels = jax.jit(jax.vmap(
             lambda w: costs.level_distance_fields(grid, w, distance_field)))
-        self.uses_estimate = config.cost.beta > 0 or config.cost.planner == "wunknown"
 
     # -- stages ---------------------------------------------------------------------------
     def init_belief(self, task: Task) -> Belief:
@@ -222,19 +261,34 @@ class Loop:
                         estimate=jnp.zeros((b,) + self.grid.shape, jnp.float32))
         return shard_scenes(belief, self.mesh)
 
-    def predict(self, belief: Belief, unknown) -> Belief:
-        """Ŵ = predictor(partial map) inside the unknown region."""
-        w = jax.vmap(partial_map, in_axes=(0, 0, None))(belief.free, belief.contact, unknown)
+    def _crop(self, w):
         (x0, y0, z0), (nx, ny, nz) = self.offset, self.shape
-        crop = w[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz]
-        pred = self.predictor(crop)
-        if pred.shape != crop.shape:
-            raise ValueError(f"predictor returned shape {pred.shape}, expected {crop.shape}")
-        w = w.at[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz].set(pred)
-        data = belief.data
-        if self.uses_estimate:
-            data = data.replace(level_dist=self._levels(w))
-        return belief.replace(estimate=w, data=data)
+        return w[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz]
+
+    def _reimpose_crop(self, w, pred, free, contact):
+        """Ŵ over the grid: the prediction inside the unknown region, with the known voxels
+        restored (free 0, contact 1; `occupancy.reimpose_known`)."""
+        (x0, y0, z0), (nx, ny, nz) = self.offset, self.shape
+        pred = reimpose_known(pred, self._crop(free), self._crop(contact))
+        return w.at[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz].set(pred)
+
+    def predict(self, belief: Belief, unknown, keys) -> Belief:
+        """Ŵ = predictor(partial map) inside the unknown region, known voxels re-imposed.
+
+        Raises ValueError when the predictor returns the wrong shape, NaN or values outside
+        [0, 1] (checked on the host: one small reduction per call).
+        """
+        w = self._partial(belief.free, belief.contact, unknown)
+        crop = self._crop(w)
+        pred = self.predictor(crop, keys)
+        check_prediction(self.predictor.name, pred, crop.shape)
+        return belief.replace(estimate=self._reimpose(w, pred, belief.free, belief.contact))
+
+    def with_levels(self, belief: Belief) -> Belief:
+        """The belief with Ŵ's level distance fields for the edge cost (when it reads them)."""
+        if not self.uses_estimate:
+            return belief
+        return belief.replace(data=belief.data.replace(level_dist=self._levels(belief.estimate)))
 
     def lattices(self, task: Task, belief: Belief) -> tuple[Lattice, np.ndarray]:
         """Search lattices with vertex 0 at each scene's current vertex, and the goal's z."""
@@ -247,17 +301,32 @@ class Loop:
         lattice = jax.tree.map(lambda *x: jnp.stack(x), *lats)
         return shard_scenes(lattice, self.mesh), -z
 
-    def plan(self, task: Task, belief: Belief, active: np.ndarray):
+    def search(self, lattice: Lattice, data: costs.CostData, z_goal, *,
+               timeout_s: float | None = None, max_steps: int = 1_000_000,
+               compact_to: int = 8, pop_batch: int | None = None) -> search.PlanResult:
+        """The one planning entry: Weighted A* with this loop's edge cost, heuristic and
+        settings (the loop, the runner's solvability filter and the benchmarks call it).
+
+        data: packed cost data (`chs.pack_sets`). timeout_s: default the loop's
+        plan_timeout_s. max_steps: a deterministic budget of search steps per scene.
+        pop_batch: default the loop's.
+        """
+        cfg = self.config
+        return search.plan(
+            lattice, self.edge_cost, data, z_goal, eps=cfg.eps, heuristic_fn=self.heuristic,
+            pop_batch=cfg.pop_batch if pop_batch is None else pop_batch, capacity=cfg.capacity,
+            timeout_s=cfg.plan_timeout_s if timeout_s is None else timeout_s,
+            max_steps=max_steps, path_max=cfg.path_max, compact_to=compact_to)
+
+    def plan(self, task: Task, belief: Belief, active: np.ndarray, **search_kw):
+        """Plan from each scene's current vertex with what its belief holds."""
         lattice, z_goal = self.lattices(task, belief)
         # Only the hypothesis slots and voxel slots in use are searched against (powers of two
         # of them, so that few variants compile).
         used = int(np.max(np.asarray(belief.n_kappa)[active], initial=0))
         h = 0 if used == 0 else min(1 << (used - 1).bit_length(), self.config.n_kappa)
         data = chs.pack_sets(belief.data.replace(z_offset=belief.z), h)
-        return search.plan(
-            lattice, self.edge_cost, data, z_goal, eps=self.config.eps,
-            heuristic_fn=self.heuristic, pop_batch=self.config.pop_batch, capacity=self.config.capacity,
-            timeout_s=self.config.plan_timeout_s, path_max=self.config.path_max)
+        return self.search(lattice, data, z_goal, **search_kw)
 
     def paths(self, task: Task, belief: Belief, result: search.PlanResult):
         """Lattice paths -> configurations (B, L, 6) and vertex counts, the goal appended."""
@@ -266,8 +335,10 @@ class Loop:
         q = q_cur[:, None, :] + result.path.astype(jnp.float32) * res
         return q, result.path_len
 
-    def _update_one(self, belief_one, ex, path_z, key, active, unknown):
-        """Fold one execution into one scene's belief (masked by `active`)."""
+    def _update_one(self, belief_one, ex: Execution, est: ContactEstimate, path_z, key, active,
+                    unknown):
+        """Fold one execution and its contact estimate into one scene's belief (masked by
+        `active`)."""
         b = belief_one
         free = b.free | (ex.free & unknown)
         e = jnp.maximum(ex.failed_edge, 0)
@@ -275,65 +346,72 @@ class Loop:
         z_abs = z_from_rel + b.z
         action = _action_of(path_z[e + 1] - path_z[e])
         contact_now = ex.contact & active
+        chs_on = self.config.cost.planner == "chs"
         data = b.data
         data = jax.lax.cond(
             contact_now,
             lambda d: chs.add_invalid_edge(d, jnp.minimum(b.n_invalid, d.invalid_z.shape[0] - 1),
                                            z_abs, action),
             lambda d: d, data)
-        mask = chs.hypothesis_voxels(self.grid, self.robot, ex.q_col, ex.first_link,
+        mask = chs.hypothesis_voxels(self.grid, self.robot, ex.q_col, est.first_link,
                                      unknown & ~free)
         slot = jnp.minimum(b.n_kappa, data.kappa_idx.shape[0] - 1)
-        data = jax.lax.cond(contact_now & (self.config.cost.planner == "chs"),
+        data = jax.lax.cond(contact_now & chs_on,
                             lambda d: chs.add_hypothesis(d, slot, mask, key), lambda d: d, data)
         data = chs.subtract_free(data, free)
-        est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, ex.estimate_point,
+        est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, est.point,
                                            unknown & ~free)
-        contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(contact_now & has_voxel)
+        mark = contact_now & has_voxel & est.valid
+        contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(mark)
         contact &= unknown
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
-        new = b.replace(
+        return b.replace(
             z=z_new, free=jnp.where(active, free, b.free), contact=contact, data=data,
-            n_kappa=b.n_kappa + (contact_now & (self.config.cost.planner == "chs")),
-            n_invalid=b.n_invalid + contact_now)
-        return new
+            n_kappa=b.n_kappa + (contact_now & chs_on), n_invalid=b.n_invalid + contact_now)
 
     # -- the loop -------------------------------------------------------------------------
-    def run(self, task: Task, seeds: np.ndarray,
+    def run(self, task: Task, world, seeds: np.ndarray,
             progress: Callable[[int, dict], None] | None = None, return_belief: bool = False):
         """Run the loop on B scenes; returns a dict of per-scene metric arrays (numpy), and the
         final Belief too when return_belief is set.
 
+        world: the executor's view of the same B scenes (`executor.world_of(scenes)`).
         progress(iteration, stats) is called after every iteration; stats: `active` (scenes
         that entered it), `plan_s` (the batched plan's wall time), `plan_failed` (scenes whose
         search timed out, filled its table or proved no path) and `iter_s` (its wall time).
         """
         b_in = task.q_start.shape[0]
-        task = self.place(task)
+        task, world = self.place(task, world)
         b = task.q_start.shape[0]
         seeds = np.concatenate([seeds, np.repeat(seeds[-1:], b - b_in)])
-        m, belief = self._run(task, seeds, progress)
+        m, belief = self._run(task, world, seeds, progress)
         m = {k: v[:b_in] for k, v in m.items()}
         belief = jax.tree.map(lambda x: x[:b_in], belief)
         return (m, belief) if return_belief else m
 
-    def place(self, task: Task) -> Task:
-        """The task padded to a multiple of the mesh's devices (repeating its last scene) and
-        split across them; unchanged without a mesh."""
+    def place(self, task: Task, world=None):
+        """The task (and the backend's world) padded to a multiple of the mesh's devices
+        (repeating the last scene) and split across them; unchanged without a mesh."""
         if self.mesh is None:
-            return task
+            return task, world
         n_dev = self.mesh.devices.size
         b = task.q_start.shape[0]
-        fields = {k: getattr(task, k) for k in ("true_dist", "known_dist", "q_start", "q_goal")}
-        fields = _pad_scenes(fields, -(-b // n_dev) * n_dev)
-        return task.replace(**shard_scenes(fields, self.mesh))
+        n = -(-b // n_dev) * n_dev
+        fields = {k: getattr(task, k) for k in ("known_dist", "q_start", "q_goal")}
+        task = task.replace(**shard_scenes(_pad_scenes(fields, n), self.mesh))
+        return task, shard_scenes(_pad_scenes(world, n), self.mesh)
 
-    def _run(self, task: Task, seeds: np.ndarray, progress):
+    def _execute(self, paths, n_vertices, world, keys, known_free):
+        ex = self.executor(paths, n_vertices, world, keys)
+        return ex, self.localizer(ex, known_free, keys)
+
+    def _run(self, task: Task, world, seeds: np.ndarray, progress):
         cfg = self.config
         b = task.q_start.shape[0]
         belief = self.init_belief(task)
         unknown = task.unknown
-        m = {k: np.zeros(b) for k in ("plan_s", "exec_s", "pred_s", "path_length")}
+        m = {k: np.zeros(b) for k in ("plan_s", "plan_wall_s", "exec_s", "pred_s",
+                                      "path_length")}
         m.update(num_iters=np.zeros(b, np.int32), num_contacts=np.zeros(b, np.int32),
                  expansions=np.zeros(b, np.int64), success=np.zeros(b, bool))
         failure = np.array([""] * b, dtype=object)
@@ -346,8 +424,9 @@ class Loop:
         snap = task.q_goal + belief.z * res
         path = jnp.stack([task.q_start, snap], axis=1)
         pad = jnp.repeat(snap[:, None], cfg.path_max - 1, axis=1)
-        ex = self._execute(jnp.concatenate([path, pad], 1), jnp.full((b,), 2, jnp.int32),
-                           task.true_dist, jax.vmap(lambda k: jax.random.fold_in(k, 10_000))(keys))
+        snap_keys = jax.vmap(lambda k: jax.random.fold_in(k, 10_000))(keys)
+        ex = self.executor(jnp.concatenate([path, pad], 1), jnp.full((b,), 2, jnp.int32),
+                           world, snap_keys)
         m["exec_s"] += np.asarray(ex.exec_s)
         m["path_length"] += np.asarray(ex.path_length)
         bad_snap = np.asarray(ex.contact)
@@ -359,20 +438,24 @@ class Loop:
                 break
             t = t_iter = time.perf_counter()
             n_active = int(active.sum())
-            belief = self.predict(belief, unknown)
+            it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
+            pred_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(it_keys, 1)
+            belief = self.predict(belief, unknown, pred_keys)
             jax.block_until_ready(belief.estimate)
-            dt = time.perf_counter() - t
-            if self.predictor is not no_predictor:
-                m["pred_s"][active] += dt / active.sum()
+            m["pred_s"][active] += (time.perf_counter() - t) / n_active
+            t = time.perf_counter()
+            belief = self.with_levels(belief)
+            jax.block_until_ready(belief.data.level_dist)
+            prep = time.perf_counter() - t
             result = self.plan(task, belief, active)
             status = np.asarray(result.status)
-            plan_wall = float(np.max(np.asarray(result.wall_s)[active]))
-            m["plan_s"][active] += plan_wall / active.sum()
+            plan_wall = prep + float(np.max(np.asarray(result.wall_s)[active]))
+            m["plan_s"][active] += plan_wall / n_active
+            m["plan_wall_s"][active] += plan_wall
             m["expansions"][active] += np.asarray(result.expansions)[active]
             m["num_iters"][active] += 1
             found = active & (status == search.FOUND)
-            for code, name in ((search.NO_PATH, "no_path"), (search.TIMEOUT, "plan_timeout"),
-                               (search.CAPACITY, "plan_timeout")):
+            for code, name in _FAILURE_OF_STATUS:
                 hit = active & (status == code)
                 failure[hit] = name
                 active &= ~hit
@@ -382,16 +465,15 @@ class Loop:
                 _report(progress, it, stats, t_iter)
                 continue
             q_path, n_vert = self.paths(task, belief, result)
-            it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
-            ex = self._execute(q_path, n_vert, task.true_dist, it_keys)
-            found_j = jnp.asarray(found)
+            ex, est = self._execute(q_path, n_vert, world, it_keys, belief.free)
             m["exec_s"][found] += np.asarray(ex.exec_s)[found]
             m["path_length"][found] += np.asarray(ex.path_length)[found]
             contact = np.asarray(ex.contact) & found
             m["num_contacts"][contact] += 1
             reached = found & np.asarray(ex.reached)
             m["success"][reached] = True
-            belief = self._update(belief, ex, result.path, it_keys, found_j & ~jnp.asarray(reached),
+            belief = self._update(belief, ex, est, result.path, it_keys,
+                                  jnp.asarray(found & ~reached),
                                   jnp.broadcast_to(unknown, (b,) + unknown.shape))
             active &= ~reached
             _report(progress, it, stats, t_iter)
@@ -410,4 +492,3 @@ def _z_of_path(path_z, ex):
     """Relative lattice vertex where the robot stands after execution."""
     last = jnp.maximum(ex.n_done, 0)
     return path_z[last]
-

@@ -1,5 +1,7 @@
 # blindjax experiment config (Hydra). One job = n_scenes scenes of one domain, one planner
-# variant (planner x predictor) and one execution backend. Schemas: experiments/config.py.
+# variant (planner x predictor), one execution backend and one contact localizer. Every setting's
+# default, reason and check live in a library dataclass (experiments/config.py lists which);
+# `python -m experiments.run --cfg job` prints the composed configuration.
 #
 #   python -m experiments.run                           # the quickstart preset (4 small jobs)
 #   python -m experiments.run domain=shelf planner=cmax # pick other group options
@@ -12,6 +14,7 @@ defaults:
   - planner: chs
   - predictor: none
   - backend: geometric
+  - contact: oracle
   - _self_
   # Presets come after _self_ so that they can override the top-level values below. The
   # default preset is the quickstart; `experiment=table1` picks the paper's sweep instead.
@@ -21,9 +24,8 @@ seed: 0            # base seed; scene i of a job comes from (seed, i): reruns re
 n_scenes: 4        # scenes per job; small so a bare run finishes quickly (table1 uses 200)
 batch_size: 4      # scenes per batched plan-execute loop call (vmapped); raise on a GPU
 devices: null      # split each batch's scenes across this many local devices (null = all)
-loop:
-  max_iters: 20        # paper: a trial fails after 20 plan-execute iterations
-  plan_timeout_s: 5.0  # paper: 5 s planning timeout per iteration
+# loop: the loop's and the search's settings (blindjax.loop.LoopConfig): max_iters (paper: 20),
+# plan_timeout_s (paper: 5 s), eps, pop_batch, capacity, resolution, ...; e.g. loop.eps=3.
 # Where the trial table (trials.parquet) goes: the job's own Hydra output directory. Point it at
 # an earlier job's directory to resume that job (finished scenes are skipped).
 output_dir: ${hydra:runtime.output_dir}

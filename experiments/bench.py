@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax import world
+from blindjax import contact, sim, world
 from blindjax.loop import Loop, LoopConfig, Task, task_of
 from blindjax.planning import chs, costs, search
 from blindjax.planning.lattice import action_delta
@@ -55,7 +55,7 @@ def _timed(fn, *args, repeats=5):
     return float(np.median(times))
 
 
-def _write(what: str, record: dict, echo: bool = True) -> Path:
+def write_bench(what: str, record: dict, echo: bool = True) -> Path:
     record = dict(record, device=device_name(), jax=jax.__version__,
                   backend=jax.default_backend(), date=time.strftime("%Y-%m-%d %H:%M:%S"))
     OUT.mkdir(parents=True, exist_ok=True)
@@ -87,7 +87,7 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
         t = _timed(fn, jnp.asarray(q0, jnp.float32), jnp.asarray(q1, jnp.float32))
         rows.append({"batch": b, "edge_tests_per_s": b / t, "edge_test_batch_ms": 1e3 * t})
         print(rows[-1], flush=True)
-        _write("world", record, echo=False)
+        write_bench("world", record, echo=False)
     calls = scene_calls or [generate.default_batch_size()]
     for b in batches:
         b_eff = min(b, max_scenes)
@@ -105,17 +105,18 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
                                "scenes_per_s": b_eff / t,
                                "attempts": stats["attempts"], "first_call_s": t_first})
             print(scene_rows[-1], flush=True)
-            _write("world", record, echo=False)  # partial results survive a deadline
+            write_bench("world", record, echo=False)  # partial results survive a deadline
     # Where a call's time goes: geometry (layout, IK, placement, rasterization) vs the whole
     # attempt (plus distance field and collision checks), at the largest call size.
     per_call = max(generate.call_size(min(max(batches), max_scenes), c) for c in calls)
     record["scene_breakdown"] = dict(scenes_per_call=per_call, **generate.benchmark(
         domain, per_call, batch_size=per_call))
-    return _write("world", record)
+    return write_bench("world", record)
 
 
-def _hypotheses(grid, robot, task: Task, n: int, key) -> costs.CostData:
-    """CHS data with up to n hypothesis sets per scene, made the way the loop makes them.
+def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostData:
+    """CHS data with up to n hypothesis sets per scene, made the way the loop makes them
+    (true_dist: (B, X, Y, Z) distance fields of the true occupancy).
 
     Each contact is the first configuration that touches a true obstacle on a straight joint
     motion from q_start towards a target sampled around the start-goal segment; motions that
@@ -169,8 +170,15 @@ def _hypotheses(grid, robot, task: Task, n: int, key) -> costs.CostData:
 
     keys = jax.random.split(key, b)
     out = [one(jax.tree.map(lambda x, i=i: x[i], data), task.q_start[i], task.q_goal[i],
-               task.true_dist[i], task.known_dist[i], keys[i]) for i in range(b)]
+               true_dist[i], task.known_dist[i], keys[i]) for i in range(b)]
     return jax.tree.map(lambda *x: jnp.stack(x), *out)
+
+
+def make_loop(scenes, robot, config: LoopConfig) -> Loop:
+    """The loop of the benchmarks: the geometric backend and the oracle localizer."""
+    return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
+                executor=sim.make_backend("geometric", scenes.grid, robot),
+                localizer=contact.make_localizer("oracle", scenes.grid, robot))
 
 
 def _status_counts(status) -> dict[str, int]:
@@ -188,14 +196,14 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
-    task = task_of(sc)
+    task, true_dist = task_of(sc), task_of(sc, full_knowledge=True).known_dist
     cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity, eps=eps)
-    loop = Loop(grid, robot, cfg, sc.unknown_offset, sc.unknown_shape)
+    loop = make_loop(sc, robot, cfg)
     belief = loop.init_belief(task)
     lattice, z_goal = loop.lattices(task, belief)
     results = []
     for n_k in kappas:
-        data = _hypotheses(grid, robot, task, n_k, jax.random.key(n_k))
+        data = hypotheses(grid, robot, task, true_dist, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
         data = chs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop does
         voxel_slots = data.kappa_idx.shape[-2]
@@ -203,10 +211,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
         def run(sl, data=data, compact_to=8, pop=cfg.pop_batch):
             lat = jax.tree.map(lambda x: x[sl], lattice)
             d = jax.tree.map(lambda x: x[sl], data)
-            return search.plan(lat, loop.edge_cost, d, z_goal[sl], eps=cfg.eps,
-                               heuristic_fn=loop.heuristic, pop_batch=pop, capacity=cfg.capacity,
-                               timeout_s=cfg.plan_timeout_s, path_max=cfg.path_max,
-                               compact_to=compact_to)
+            return loop.search(lat, d, z_goal[sl], pop_batch=pop, compact_to=compact_to)
 
         single = []
         status = []
@@ -243,12 +248,12 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
             "batched": batched[8], "batched_no_compaction": batched[0]})
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
-        path = _write(f"plan_{domain}" + ("" if eps == 2.0 else f"_eps{eps:g}"), {
+        path = write_bench(f"plan_{domain}" + ("" if eps == 2.0 else f"_eps{eps:g}"), {
             "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
             "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
             "timeout_s": cfg.plan_timeout_s,
             "hypotheses": "up to n_kappa sets from first contacts of straight motions from "
-                          "q_start, minus the voxels those motions swept (bench._hypotheses)",
+                          "q_start, minus the voxels those motions swept (bench.hypotheses)",
             "note": "time per plan call from q_start with the given CHS hypothesis sets; "
                     "batched = one call for `batch` scenes", "results": results},
             echo=n_k == kappas[-1])
@@ -262,8 +267,8 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     robot = robot_lib.ur10e()
     n_scenes = min(batch, 4)  # the scenes (and their sets) repeat over the batch
     sc = scene_lib.sample(domain, jax.random.key(3), n_scenes)
-    task = task_of(sc)
-    loop = Loop(sc.grid, robot, LoopConfig(), sc.unknown_offset, sc.unknown_shape)
+    task, true_dist = task_of(sc), task_of(sc, full_knowledge=True).known_dist
+    loop = make_loop(sc, robot, LoopConfig())
     res, m = np.asarray(loop.resolution), pop_batch * 12
     rng = np.random.default_rng(0)
     s = np.arange(batch) % n_scenes
@@ -277,14 +282,14 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     edge_cost = jax.jit(jax.vmap(loop.edge_cost))
     rows = []
     for n_k in kappas:
-        data = _hypotheses(sc.grid, robot, task, n_k, jax.random.key(n_k))
+        data = hypotheses(sc.grid, robot, task, true_dist, n_k, jax.random.key(n_k))
         data = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
         rows.append({"n_kappa": n_k, "voxel_slots": data.kappa_idx.shape[-2],
                      "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
-    return _write(f"plan_step_{domain}", {
+    return write_bench(f"plan_step_{domain}", {
         "domain": domain, "batch": batch, "pop_batch": pop_batch, "edges_per_scene": m,
         "note": "one call of the edge cost on a step's successors (no search); the sets are "
-                "bench._hypotheses'", "results": rows})
+                "bench.hypotheses'", "results": rows})
 
 
 def main(argv=None):
@@ -316,7 +321,7 @@ def main(argv=None):
     elif a.what == "heuristic":
         from experiments.heuristic_check import check
 
-        _write(f"heuristic_{a.domain}", check(a.domain, a.scenes))
+        write_bench(f"heuristic_{a.domain}", check(a.domain, a.scenes))
     else:
         bench_plan(a.scenes, a.batch, [int(x) for x in a.kappas.split(",")], a.domain, a.pop_batch,
                    a.capacity, a.eps, a.single_pop_batch)

@@ -1,207 +1,170 @@
-"""Hydra schemas for `conf/` and their conversion into plain frozen dataclasses.
+"""Hydra schemas for `conf/`, derived from the library's frozen dataclasses, and `to_spec`.
 
-Only `experiments/` knows Hydra. The schemas here are registered in Hydra's ConfigStore so that
-every yaml file and every command-line override is checked against them: an unknown key or a
-value of the wrong type fails at composition with an error naming the key. `to_spec(cfg)` turns
-the composed DictConfig into `RunSpec`, a tree of frozen dataclasses holding only plain Python
-values (str, int, float), which is what the library is given.
+Only `experiments/` knows Hydra. Every setting has one home: the library dataclass that holds
+its default, its documentation and its validation. The schemas below are made from those
+dataclasses (same field names, types and defaults) and registered in Hydra's ConfigStore, so
+every yaml file and command-line override is type-checked at composition; `to_spec(cfg)` then
+builds the library dataclasses from the composed config, which validate the values.
+
+    config section       library dataclass (defaults, reasons, validation)
+    loop:                blindjax.loop.LoopConfig (without `cost`)
+    planner: (group)     blindjax.planning.costs.CostConfig (`name` is its `planner`)
+    backend: (group)     the backend's settings, e.g. blindjax.sim.GeometricConfig
+    contact: (group)     the localizer's settings, e.g. blindjax.contact.OracleConfig
+    predictor: (group)   the predictor's settings, e.g. blindjax.occupancy.NoPredictorConfig
+    domain: (group)      a registered scene domain (blindjax.world.scenes)
 
 Layout (Hydra's config-group pattern)::
 
     conf/config.yaml            defaults: base_config, groups, _self_, experiment
-    conf/<group>/<option>.yaml  defaults: [<group>_schema, _self_], then the option's values
+    conf/<group>/<option>.yaml  defaults: [<schema>, _self_], then the option's values
     conf/experiment/<name>.yaml # @package _global_ presets (quickstart, table1)
 
-The schema defaults below are the documented defaults; the yaml files restate them with the
-reason for each value (tests/experiments/test_config.py checks that the two agree).
+`python -m experiments.run --cfg job` prints the composed configuration with every default.
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
-import enum
-import math
+import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, DictConfig, OmegaConf
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
+
+from blindjax.contact import LOCALIZERS
+from blindjax.errors import ConfigError
+from blindjax.loop import LoopConfig
+from blindjax.occupancy import PREDICTORS
+from blindjax.planning.costs import CostConfig
+from blindjax.sim import BACKENDS
+from blindjax.world import scenes as scene_lib
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "conf"
 """Absolute path of the repository's `conf/` tree (for `hydra.main` and the compose API)."""
 
-
-class DomainName(enum.Enum):
-    pipes = "pipes"
-    shelf = "shelf"
-    empty = "empty"  # the cabinet and its target only: fast tests and demos
-
-
-class PlannerName(enum.Enum):
-    chs = "chs"
-    cmax = "cmax"
-    wunknown = "wunknown"
-
-
-class PredictorName(enum.Enum):
-    none = "none"
-    cnn = "cnn"
-    diffusion = "diffusion"
-
-
-class BackendName(enum.Enum):
-    geometric = "geometric"
+STAGE_GROUPS = {"backend": BACKENDS, "contact": LOCALIZERS, "predictor": PREDICTORS}
+"""Config groups whose options are registered stages: option `<name>` has schema
+`<group>/<name>_schema`, made from the stage's settings dataclass."""
 
 
 # --------------------------------------------------------------------------------------------
-# Hydra schemas (mutable: Hydra merges yaml and overrides into them). Reasons for the defaults
-# are in the yaml files next to each value.
+# Schemas derived from the library's dataclasses
+
+
+def _schema_type(hint):
+    """The OmegaConf-compatible annotation of a library field's type hint."""
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)) and \
+            type(None) in args:
+        inner = [a for a in args if a is not type(None)]
+        return Optional[_schema_type(inner[0])]
+    if origin is tuple:  # tuple[float, ...] -> a list in yaml, a tuple again in to_spec
+        return List[args[0]]
+    return hint
+
+
+def _config_fields(cls) -> list[dataclasses.Field]:
+    """The fields of a settings dataclass that are plain values (nested dataclasses excluded)."""
+    return [f for f in dataclasses.fields(cls) if not dataclasses.is_dataclass(f.default)]
+
+
+def schema_of(cls, schema_name: str, rename: dict[str, str] | None = None,
+              with_name: bool = False, exclude: tuple[str, ...] = ()) -> type:
+    """A mutable dataclass with `cls`'s plain fields, types and defaults, for the ConfigStore.
+
+    rename: library field -> config key. with_name: add a `name` key (the group's option).
+    """
+    rename = rename or {}
+    hints = typing.get_type_hints(cls)
+    fields = [("name", str, field(default=MISSING))] if with_name else []
+    for f in _config_fields(cls):
+        if f.name in exclude:
+            continue
+        key = rename.get(f.name, f.name)
+        default = MISSING if key == "name" else f.default
+        fields.append((key, _schema_type(hints[f.name]), field(default=default)))
+    return dataclasses.make_dataclass(schema_name, fields)
+
+
+LoopSchema = schema_of(LoopConfig, "LoopSchema", exclude=("cost",))
+PlannerSchema = schema_of(CostConfig, "PlannerSchema", rename={"planner": "name"})
 
 
 @dataclass
-class DomainConfig:
-    name: DomainName = MISSING
-
-
-@dataclass
-class PlannerConfig:
-    name: PlannerName = MISSING
-    eps: float = 2.0
-    alpha: float = 10.0
-    beta: float = 1.0
-    cmax_delta: int = 3
-    cmax_penalty: float = 100.0
-    occupied_threshold: float = 0.8
-    resolution_rad: Optional[float] = None
-    pop_batch: int = 64
-    capacity: int = 65536
-
-
-@dataclass
-class PredictorConfig:
-    name: PredictorName = MISSING
-
-
-@dataclass
-class BackendConfig:
-    name: BackendName = MISSING
-    joint_speed: float = 0.3
-    joint_accel: float = 1.0
-    settle_s: float = 1.0
-    contact_noise_m: float = 0.03
-
-
-@dataclass
-class LoopConfig:
-    max_iters: int = 20
-    plan_timeout_s: float = 5.0
+class DomainSchema:
+    name: str = MISSING
 
 
 @dataclass
 class Config:
-    domain: DomainConfig = MISSING
-    planner: PlannerConfig = MISSING
-    predictor: PredictorConfig = MISSING
-    backend: BackendConfig = MISSING
+    domain: Any = MISSING
+    planner: Any = MISSING
+    predictor: Any = MISSING
+    backend: Any = MISSING
+    contact: Any = MISSING
     seed: int = 0
     n_scenes: int = 4
     batch_size: int = 4
     devices: Optional[int] = None
-    loop: LoopConfig = field(default_factory=LoopConfig)
+    loop: LoopSchema = field(default_factory=LoopSchema)
     output_dir: str = "${hydra:runtime.output_dir}"
 
 
-GROUP_SCHEMAS: dict[str, type] = {
-    "domain": DomainConfig,
-    "planner": PlannerConfig,
-    "predictor": PredictorConfig,
-    "backend": BackendConfig,
-}
-
-
 def register_configs() -> None:
-    """Store the schemas in Hydra's ConfigStore (idempotent).
-
-    Root schema `base_config`; group schemas `<group>/<group>_schema` (e.g. `planner_schema`),
-    which each option's yaml names first in its defaults list.
-    """
+    """Store the schemas in Hydra's ConfigStore (idempotent): the root `base_config`,
+    `domain/domain_schema`, `planner/planner_schema` and `<group>/<option>_schema` for every
+    registered backend, localizer and predictor."""
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
-    for group, node in GROUP_SCHEMAS.items():
-        cs.store(group=group, name=f"{group}_schema", node=node)
+    cs.store(group="domain", name="domain_schema", node=DomainSchema)
+    cs.store(group="planner", name="planner_schema", node=PlannerSchema)
+    for group, registry in STAGE_GROUPS.items():
+        for name in registry.names():
+            schema = schema_of(registry.get(name).config, f"{name.title()}Schema", with_name=True)
+            cs.store(group=group, name=f"{name}_schema", node=schema)
 
 
 register_configs()
 
 
 # --------------------------------------------------------------------------------------------
-# What the library receives: frozen, plain values, no Hydra/OmegaConf objects.
+# What the library receives: frozen dataclasses of plain values, no Hydra/OmegaConf objects.
 
 
 @dataclass(frozen=True)
-class DomainSpec:
-    name: str
-
-
-@dataclass(frozen=True)
-class PlannerSpec:
-    """Planner variant and Weighted A* settings.
-
-    name: chs | cmax | wunknown. eps: WA* heuristic weight. alpha: CHS weight (cost alpha / P).
-    beta: occupancy-penalty weight. cmax_delta: CMAX hypersphere radius in lattice cells.
-    cmax_penalty: CMAX inflated cost. occupied_threshold: p above which a voxel is occupied (Ŵ).
-    resolution_rad: lattice step. pop_batch: nodes popped per search step. capacity: node table
-    size per scene.
-    """
+class StageSpec:
+    """A registered stage: its name and its settings dataclass."""
 
     name: str
-    eps: float
-    alpha: float
-    beta: float
-    cmax_delta: int
-    cmax_penalty: float
-    occupied_threshold: float
-    resolution_rad: float | None
-    pop_batch: int
-    capacity: int
-
-
-@dataclass(frozen=True)
-class PredictorSpec:
-    name: str
-
-
-@dataclass(frozen=True)
-class BackendSpec:
-    name: str
-    joint_speed: float
-    joint_accel: float
-    settle_s: float
-    contact_noise_m: float
-
-
-@dataclass(frozen=True)
-class LoopSpec:
-    max_iters: int
-    plan_timeout_s: float
+    config: Any
 
 
 @dataclass(frozen=True)
 class RunSpec:
-    """One job: `n_scenes` scenes of one domain, solved `batch_size` at a time."""
+    """One job: `n_scenes` scenes of one domain, solved `batch_size` at a time.
+
+    devices: local devices the scenes of a batch are split across (None = all). loop: the
+    loop's settings with the planner's cost model in `loop.cost`.
+    """
 
     seed: int
     n_scenes: int
     batch_size: int
-    devices: int | None  # local devices the scenes of a batch are split across; None = all
+    devices: int | None
     output_dir: str
-    loop: LoopSpec
-    domain: DomainSpec
-    planner: PlannerSpec
-    predictor: PredictorSpec
-    backend: BackendSpec
+    domain: str
+    loop: LoopConfig
+    backend: StageSpec
+    contact: StageSpec
+    predictor: StageSpec
+
+    @property
+    def planner(self) -> str:
+        return self.loop.cost.planner
 
 
 def _check(ok: bool, key: str, value: Any, need: str) -> None:
@@ -209,65 +172,41 @@ def _check(ok: bool, key: str, value: Any, need: str) -> None:
         raise ValueError(f"config key {key}={value!r}: must be {need}")
 
 
-def _validate(spec: RunSpec) -> None:
-    p, b, lp = spec.planner, spec.backend, spec.loop
-    _check(spec.seed >= 0, "seed", spec.seed, ">= 0")
-    _check(spec.n_scenes >= 1, "n_scenes", spec.n_scenes, ">= 1")
-    _check(spec.batch_size >= 1, "batch_size", spec.batch_size, ">= 1")
-    _check(spec.devices is None or spec.devices >= 1, "devices", spec.devices,
-           ">= 1 or null (every local device)")
-    _check(lp.max_iters >= 1, "loop.max_iters", lp.max_iters, ">= 1")
-    _check(lp.plan_timeout_s > 0, "loop.plan_timeout_s", lp.plan_timeout_s, "> 0")
-    _check(p.eps >= 1.0, "planner.eps", p.eps, ">= 1 (WA* weight)")
-    _check(p.alpha >= 0, "planner.alpha", p.alpha, ">= 0")
-    _check(p.beta >= 0, "planner.beta", p.beta, ">= 0")
-    _check(p.cmax_delta >= 0, "planner.cmax_delta", p.cmax_delta, ">= 0")
-    _check(p.cmax_penalty >= 0, "planner.cmax_penalty", p.cmax_penalty, ">= 0")
-    _check(0.0 <= p.occupied_threshold <= 1.0, "planner.occupied_threshold",
-           p.occupied_threshold, "in [0, 1]")
-    _check(p.resolution_rad is None or p.resolution_rad > 0, "planner.resolution_rad",
-           p.resolution_rad, "> 0 or null (per-joint default)")
-    _check(p.pop_batch >= 1, "planner.pop_batch", p.pop_batch, ">= 1")
-    _check(p.capacity >= p.pop_batch, "planner.capacity", p.capacity,
-           f">= planner.pop_batch ({p.pop_batch})")
-    _check(b.joint_speed > 0, "backend.joint_speed", b.joint_speed, "> 0")
-    _check(b.joint_accel > 0, "backend.joint_accel", b.joint_accel, "> 0")
-    _check(b.settle_s >= 0, "backend.settle_s", b.settle_s, ">= 0")
-    _check(b.contact_noise_m >= 0, "backend.contact_noise_m", b.contact_noise_m, ">= 0")
-    for key, value in _float_fields(spec):
-        _check(math.isfinite(value), key, value, "finite")
+def _plain(value):
+    if isinstance(value, (ListConfig, list, tuple)):
+        return tuple(_plain(v) for v in value)
+    return value
 
 
-def _float_fields(spec: RunSpec):
-    for part in ("loop", "planner", "backend"):
-        node = getattr(spec, part)
-        for f in dataclasses.fields(node):
-            value = getattr(node, f.name)
-            if isinstance(value, float):
-                yield f"{part}.{f.name}", value
-
-
-def _plain(value: Any) -> Any:
-    return value.value if isinstance(value, enum.Enum) else value
-
-
-def _freeze(node: DictConfig, cls: type, prefix: str):
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(node.keys()) - set(names))
+def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = None,
+           **extra):
+    """`cls(**values of node)`, with ConfigError turned into an error naming the config key."""
+    rename = rename or {}
+    keys = {rename.get(f.name, f.name): f.name for f in _config_fields(cls)}
+    allowed = set(keys) | {"name"}
+    unknown = sorted(set(node.keys()) - allowed)
     if unknown:  # only reachable through `+key=value`, which bypasses the schema
-        raise ValueError(f"unknown config key {prefix}.{unknown[0]} (known: {', '.join(names)})")
-    absent = [n for n in names if n not in node]
-    if absent:  # schema and spec drifted apart: a programming error, caught by the tests
-        raise ValueError(f"config section {prefix!r} lacks {absent[0]!r} that {cls.__name__} needs")
-    return cls(**{name: _plain(node[name]) for name in names})
+        raise ValueError(f"unknown config key {prefix}.{unknown[0]} "
+                         f"(known: {', '.join(sorted(allowed))})")
+    values = {keys[k]: _plain(node[k]) for k in node.keys() if k in keys}  # `name` names the option
+    try:
+        return cls(**values, **extra)
+    except ConfigError as e:
+        key = {v: k for k, v in keys.items()}.get(e.field, e.field)
+        raise ValueError(f"config key {prefix}.{key}={e.value!r}: must be {e.need}") from e
+
+
+def _stage(group: str, node: DictConfig) -> StageSpec:
+    entry = STAGE_GROUPS[group].get(str(node.name))
+    return StageSpec(entry.name, _build(entry.config, node, group))
 
 
 def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     """Composed Hydra config -> validated `RunSpec` of plain frozen dataclasses.
 
     `output_dir` replaces `cfg.output_dir` (whose default, `${hydra:runtime.output_dir}`, only
-    resolves inside a running Hydra job). Raises ValueError naming the key for missing values
-    and out-of-range values.
+    resolves inside a running Hydra job). Raises ValueError naming the key for missing and
+    out-of-range values, and naming the registered choices for an unknown stage.
     """
     cfg = copy.deepcopy(cfg)
     if output_dir is not None:
@@ -281,21 +220,19 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     missing = sorted(OmegaConf.missing_keys(cfg))
     if missing:
         raise ValueError(f"config keys have no value: {', '.join(missing)}")
-    out = cfg.output_dir
-    spec = RunSpec(
-        seed=int(cfg.seed),
-        n_scenes=int(cfg.n_scenes),
-        batch_size=int(cfg.batch_size),
-        devices=None if cfg.devices is None else int(cfg.devices),
-        output_dir=out,
-        loop=_freeze(cfg.loop, LoopSpec, "loop"),
-        domain=_freeze(cfg.domain, DomainSpec, "domain"),
-        planner=_freeze(cfg.planner, PlannerSpec, "planner"),
-        predictor=_freeze(cfg.predictor, PredictorSpec, "predictor"),
-        backend=_freeze(cfg.backend, BackendSpec, "backend"),
-    )
-    _validate(spec)
-    return spec
+    _check(cfg.seed >= 0, "seed", cfg.seed, ">= 0")
+    _check(cfg.n_scenes >= 1, "n_scenes", cfg.n_scenes, ">= 1")
+    _check(cfg.batch_size >= 1, "batch_size", cfg.batch_size, ">= 1")
+    _check(cfg.devices is None or cfg.devices >= 1, "devices", cfg.devices,
+           ">= 1 or null (every local device)")
+    scene_lib.get_domain(str(cfg.domain.name))  # an unknown domain names the registered ones
+    cost = _build(CostConfig, cfg.planner, "planner", rename={"planner": "name"})
+    return RunSpec(
+        seed=int(cfg.seed), n_scenes=int(cfg.n_scenes), batch_size=int(cfg.batch_size),
+        devices=None if cfg.devices is None else int(cfg.devices), output_dir=cfg.output_dir,
+        domain=str(cfg.domain.name), loop=_build(LoopConfig, cfg.loop, "loop", cost=cost),
+        backend=_stage("backend", cfg.backend), contact=_stage("contact", cfg.contact),
+        predictor=_stage("predictor", cfg.predictor))
 
 
 def resume_key(spec: RunSpec) -> dict[str, Any]:

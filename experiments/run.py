@@ -21,9 +21,9 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax.loop import Loop, LoopConfig, Task, scene_mesh, task_of
-from blindjax.planning import chs, costs, search
-from blindjax.sim.geometric import ExecutionConfig
+from blindjax import contact, occupancy, sim
+from blindjax.loop import Loop, Task, scene_mesh, task_of
+from blindjax.planning import search
 from blindjax.world import scenes as scene_lib
 from experiments.config import CONFIG_DIR, RunSpec, resume_key, to_spec
 from experiments.store import TrialStore
@@ -38,22 +38,6 @@ def scene_seed(seed: int, index: int, attempt: int) -> int:
     return int.from_bytes(h, "little") & 0x7FFFFFFF
 
 
-def loop_config(spec: RunSpec) -> LoopConfig:
-    p, b = spec.planner, spec.backend
-    # Vanilla CHS and CMAX do not look at the occupancy estimate (paper, Results): beta only
-    # applies once a predictor is on.
-    beta = p.beta if (spec.predictor.name != "none" or p.name == "wunknown") else 0.0
-    res = None if p.resolution_rad is None else (p.resolution_rad,) * 6
-    return LoopConfig(
-        max_iters=spec.loop.max_iters, plan_timeout_s=spec.loop.plan_timeout_s, eps=p.eps,
-        pop_batch=p.pop_batch, capacity=p.capacity, resolution=res,
-        cost=costs.CostConfig(planner=p.name, alpha=p.alpha, beta=beta,
-                              cmax_delta=float(p.cmax_delta), cmax_penalty=p.cmax_penalty,
-                              occupied_threshold=p.occupied_threshold),
-        execution=ExecutionConfig(joint_speed=b.joint_speed, joint_accel=b.joint_accel,
-                                  settle_s=b.settle_s, contact_noise_m=b.contact_noise_m))
-
-
 def job_mesh(devices: int | None):
     """The scene mesh over the first `devices` local devices (None = all); None for one."""
     local = jax.local_devices()
@@ -65,40 +49,37 @@ def job_mesh(devices: int | None):
 
 
 class Job:
-    """The scenes, jitted loop and solvability filter of one job."""
+    """The scenes, stages, jitted loop and solvability filter of one job."""
 
     def __init__(self, spec: RunSpec, mesh=...):
         """mesh: the scene mesh to split batches across; default from `spec.devices`."""
-        if spec.predictor.name != "none":
-            raise ValueError(f"predictor={spec.predictor.name!r} is not available yet: the "
-                             "learned occupancy predictors land with their own issue; use "
-                             "predictor=none")
-        if spec.backend.name != "geometric":
-            raise ValueError(f"backend={spec.backend.name!r} is not available; use geometric")
         self.spec = spec
         self.robot = robot_lib.ur10e()
-        domain = scene_lib.get_domain(spec.domain.name)
+        domain = scene_lib.get_domain(spec.domain)
         self.grid = domain.grid()
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
-        self.loop = Loop(self.grid, self.robot, loop_config(spec), offset, shape, mesh=self.mesh)
+        self.executor = sim.make_backend(spec.backend.name, self.grid, self.robot,
+                                         spec.backend.config)
+        localizer = contact.make_localizer(spec.contact.name, self.grid, self.robot,
+                                           spec.contact.config)
+        predictor = occupancy.make_predictor(spec.predictor.name, spec.domain,
+                                             spec.predictor.config)
+        self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, executor=self.executor,
+                         localizer=localizer, predictor=predictor, mesh=self.mesh)
 
-    def _solvable(self, task: Task) -> np.ndarray:
+    def _solvable(self, scenes) -> np.ndarray:
         """Does a path exist in G with full knowledge of the obstacles (deterministic budget)?
 
-        Uses the loop's own edge cost with nothing learned yet (so it compiles once for both)
-        and the true occupancy as the known one: every cost is then c_dist or inf.
+        Plans with the loop's own entry and edge cost, nothing learned yet (so it compiles once
+        for both), and the true occupancy as the known one: every cost is then c_dist or inf.
         """
+        task = task_of(scenes, full_knowledge=True)
         b = task.q_start.shape[0]
-        task = self.loop.place(task)
+        task, _ = self.loop.place(task)
         belief = self.loop.init_belief(task)
-        data = chs.pack_sets(belief.data.replace(known_dist=task.true_dist, z_offset=belief.z), 0)
-        lattice, z_goal = self.loop.lattices(task, belief)
-        cfg = self.loop.config
-        res = search.plan(lattice, self.loop.edge_cost, data, z_goal, eps=cfg.eps,
-                          heuristic_fn=self.loop.heuristic,
-                          pop_batch=cfg.pop_batch, capacity=cfg.capacity,
-                          max_steps=SOLVABLE_STEPS, timeout_s=1e6, path_max=cfg.path_max)
+        res = self.loop.plan(task, belief, np.ones(belief.z.shape[0], bool),
+                             max_steps=SOLVABLE_STEPS, timeout_s=1e6)
         return (np.asarray(res.status) == search.FOUND)[:b]
 
     def task(self, scenes) -> Task:
@@ -111,8 +92,8 @@ class Job:
         pending = list(indices)
         while pending:
             seeds = [scene_seed(self.spec.seed, i, attempt[i]) for i in pending]
-            batch = scene_lib.sample_seeds(self.spec.domain.name, np.asarray(seeds, np.uint32))
-            ok = self._solvable(self.task(batch))
+            batch = scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32))
+            ok = self._solvable(batch)
             still = []
             for j, i in enumerate(pending):
                 if ok[j]:
@@ -121,30 +102,31 @@ class Job:
                     attempt[i] += 1
                     if attempt[i] >= MAX_ATTEMPTS:
                         raise RuntimeError(
-                            f"no solvable {self.spec.domain.name} scene for index {i} in "
+                            f"no solvable {self.spec.domain} scene for index {i} in "
                             f"{MAX_ATTEMPTS} candidates: the domain generator or lattice is off")
                     still.append(i)
             pending = still
         seeds = [chosen[i] for i in indices]
-        return seeds, scene_lib.sample_seeds(self.spec.domain.name, np.asarray(seeds, np.uint32))
+        return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32))
 
     def run_batch(self, indices: list[int], progress=None) -> list[dict]:
         t0 = time.perf_counter()
         seeds, scenes = self.scenes_for(indices)
         tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
-        m = self.loop.run(self.task(scenes), np.asarray(seeds), progress=progress)
+        m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
+                          progress=progress)
         wall = time.perf_counter() - t0
         s = self.spec
         rows = []
         for j, i in enumerate(indices):
             rows.append(dict(
                 success=bool(m["success"][j]), num_iters=int(m["num_iters"][j]),
-                plan_s=float(m["plan_s"][j]), exec_s=float(m["exec_s"][j]),
+                plan_s=float(m["plan_s"][j]), plan_wall_s=float(m["plan_wall_s"][j]), exec_s=float(m["exec_s"][j]),
                 pred_s=float(m["pred_s"][j]), total_s=float(m["total_s"][j]),
                 num_contacts=int(m["num_contacts"][j]), path_length=float(m["path_length"][j]),
                 expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
-                scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain.name,
-                planner=s.planner.name, predictor=s.predictor.name, backend=s.backend.name,
+                scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain,
+                planner=s.planner, predictor=s.predictor.name, backend=s.backend.name,
                 batch_wall_s=wall, n_devices=1 if self.mesh is None else self.mesh.devices.size))
         return rows
 
@@ -156,7 +138,7 @@ def run_job(spec: RunSpec, progress: bool = True):
     todo = [i for i in range(spec.n_scenes) if i not in done]
     if todo:
         job = Job(spec)
-        label = f"{spec.domain.name}/{spec.planner.name}+{spec.predictor.name}"
+        label = f"{spec.domain}/{spec.planner}+{spec.predictor.name}"
         with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
                   unit="scene", disable=not progress) as bar:
             for k in range(0, len(todo), spec.batch_size):
@@ -167,7 +149,7 @@ def run_job(spec: RunSpec, progress: bool = True):
                 bar.update(len(batch))
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)
-    print(f"{spec.domain.name} {spec.planner.name}+{spec.predictor.name}: "
+    print(f"{spec.domain} {spec.planner}+{spec.predictor.name}: "
           f"{len(ok)} trials, success {ok.mean():.2f} -> {spec.output_dir}/trials.parquet")
     return table
 

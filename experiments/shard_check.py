@@ -15,11 +15,11 @@ import jax
 from hydra import compose, initialize_config_dir
 
 from blindjax.loop import scene_mesh
-from experiments.bench import _write
+from experiments.bench import write_bench
 from experiments.config import CONFIG_DIR, to_spec
 from experiments.run import Job
 
-TIMING = ("plan_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices")
+TIMING = ("plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices")
 
 
 def main(argv=None):
@@ -36,7 +36,7 @@ def main(argv=None):
     sharded = Job(spec, mesh=scene_mesh()).run_batch(indices)
     diff = [(i, k, p[k], s[k]) for i, (p, s) in enumerate(zip(plain, sharded))
             for k in p if k not in TIMING and p[k] != s[k]]
-    _write("shard_check", {"scenes": a.scenes, "domain": a.domain,
+    write_bench("shard_check", {"scenes": a.scenes, "domain": a.domain,
                            "mesh_devices": len(jax.local_devices()),
                            "identical_rows": not diff, "differences": diff[:20],
                            "success": [r["success"] for r in plain]})

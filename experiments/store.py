@@ -37,6 +37,7 @@ SCHEMA = pa.schema([
     ("success", pa.bool_()),
     ("num_iters", pa.int32()),
     ("plan_s", pa.float64()),
+    ("plan_wall_s", pa.float64()),
     ("exec_s", pa.float64()),
     ("pred_s", pa.float64()),
     ("total_s", pa.float64()),
@@ -53,10 +54,18 @@ SCHEMA = pa.schema([
     ("batch_wall_s", pa.float64()),
     ("n_devices", pa.int32()),
 ])
-"""Columns of the trial table. Times are seconds, cumulative over the trial's iterations."""
+"""Columns of the trial table. Times are seconds, cumulative over the trial's iterations.
 
-FAILURES = ("max_iters", "plan_timeout", "no_path", "error")
-"""Values of `failure` for a failed trial ('' for a success)."""
+`plan_s` is each batched plan call's wall time divided among the scenes active in it;
+`plan_wall_s` is the summed wall time of the plan calls the trial took part in (its latency).
+"""
+
+ADDED_COLUMNS = ("plan_wall_s",)
+"""Columns added after trial tables were first written: a file without them reads as null."""
+
+FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
+"""Values of `failure` for a failed trial ('' for a success): `plan_timeout` is the planner's
+wall-clock limit, `plan_capacity` its node table filling up."""
 
 VARIANT_COLUMNS = ("domain", "planner", "predictor", "backend")
 TRIALS_FILE = "trials.parquet"
@@ -65,8 +74,9 @@ META_FILE = "store_meta.json"
 _TMP_MARK = ".tmp-"
 
 _INT_RANGE = {pa.int32(): (-(2**31), 2**31 - 1), pa.int64(): (-(2**63), 2**63 - 1)}
-_NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s", "exec_s",
-                "pred_s", "total_s", "path_length", "batch_wall_s", "n_devices"}
+_NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s",
+                "plan_wall_s", "exec_s", "pred_s", "total_s", "path_length", "batch_wall_s",
+                "n_devices"}
 
 
 def _check_value(row: int, name: str, typ: pa.DataType, value: Any) -> Any:
@@ -138,6 +148,19 @@ def validate_rows(rows: Iterable[Mapping[str, Any]] | pa.Table) -> pa.Table:
             raise ValueError(f"column 'scene_index' repeats {idx} within one batch")
         seen.add(idx)
     return pa.table(columns, schema=SCHEMA)
+
+
+def read_file(path: str | os.PathLike) -> pa.Table:
+    """One trial parquet file as a Table with exactly `SCHEMA`.
+
+    A column of `ADDED_COLUMNS` that the (older) file lacks comes back all null (NaN in numpy
+    or pandas); a file lacking any other column raises ValueError naming the file and column.
+    """
+    present = set(pq.read_schema(path).names)
+    missing = [n for n in SCHEMA.names if n not in present and n not in ADDED_COLUMNS]
+    if missing:
+        raise ValueError(f"{path}: missing column {missing[0]!r}")
+    return pq.read_table(path, schema=SCHEMA)  # reads absent columns as null
 
 
 def _write_atomic(table: pa.Table, path: Path) -> None:
@@ -218,12 +241,13 @@ class TrialStore:
         return sorted(self.parts_dir.glob("part-*.parquet"))
 
     def read(self) -> pa.Table:
-        """All trials, one row per scene_index, sorted by scene_index."""
+        """All trials, one row per scene_index, sorted by scene_index (see `read_file` for files
+        written before a column of `ADDED_COLUMNS` existed)."""
         parts = self._part_paths()
         if parts:
-            table = pa.concat_tables([pq.read_table(p, schema=SCHEMA) for p in parts])
+            table = pa.concat_tables([read_file(p) for p in parts])
         elif self.trials_path.exists():  # e.g. a copied results directory without its parts
-            table = pq.read_table(self.trials_path, schema=SCHEMA)
+            table = read_file(self.trials_path)
         else:
             return SCHEMA.empty_table()
         return _dedupe(table)

@@ -1,14 +1,15 @@
 """Table I of the paper from trial tables: markdown, LaTeX (booktabs) and a figure.
 
     python -m experiments.tables DIR... [--out PATH] [--paper] [--backend NAME]
+                                        [--plan-column plan_s|plan_wall_s]
 
 Each DIR is searched recursively for job directories (those holding `trials.parquet` or the
 store's part files, see `experiments.store`); a sweep directory therefore brings all its jobs.
 Trials are grouped by (planner, predictor, domain) and shown in the paper's row order (CHS,
 CHS + CNN, CHS + Diffusion, CMAX, ..., Ŵ + Diffusion) with a Pipes and a Shelf block of
 Succ. Rate, Num Iter., Plan/Exec/Pred/Total (s) and n. `--paper` puts the paper's value in
-parentheses beside each of ours (and lists all nine rows). Writes `<out>.md`, `<out>.tex` and
-`<out>.png`.
+parentheses beside each of ours (and lists all nine rows). `--plan-column` picks the trial
+column that Plan (s) shows (see `PLAN_NOTES`). Writes `<out>.md`, `<out>.tex` and `<out>.png`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,16 @@ METRICS = ("succ", "iters", "plan", "exec", "pred", "total")
 METRIC_TITLES = ("Succ. Rate", "Num Iter.", "Plan (s)", "Exec (s)", "Pred (s)", "Total (s)")
 _COLUMN_OF = {"succ": "success", "iters": "num_iters", "plan": "plan_s", "exec": "exec_s",
               "pred": "pred_s", "total": "total_s"}
+
+PLAN_NOTES = {
+    "plan_s": "Plan (s) shows plan_s: the wall time of each batched plan call divided among the "
+              "scenes active in it. The per-trial latency (the summed wall time of the plan "
+              "calls a trial took part in) is plan_wall_s.",
+    "plan_wall_s": "Plan (s) shows plan_wall_s: per trial, the summed wall time of the batched "
+                   "plan calls it took part in (what a user waits). plan_s divides each call's "
+                   "time among the active scenes instead, and Total (s) counts plan_s.",
+}
+"""The note under the table for each column that Plan (s) can show (`--plan-column`)."""
 
 # Paper Table I (simulation, 200 scenes per domain): succ, iters, plan, exec, pred, total.
 PAPER_N = 200
@@ -64,9 +75,10 @@ CAPTION = (
     "mean over all n trials of that planner, predictor and domain; failed trials are included "
     "in every column: they count 0 in Succ. Rate, and Num Iter. and the times include the "
     "iterations and seconds they used before failing. Times are cumulative seconds per trial. "
-    "Plan (s) and Pred (s) come from batched runs: the wall time of each batched planning or "
-    "prediction step is divided equally among the scenes still active in it. Exec (s) is the "
-    "execution time reported by the backend; Total (s) is the trial's recorded total time."
+    "Pred (s) comes from batched runs: the wall time of each batched prediction step is divided "
+    "equally among the scenes still active in it; the note below the table says what Plan (s) "
+    "shows. Exec (s) is the execution time reported by the backend; Total (s) is the trial's "
+    "recorded total time."
 )
 PAPER_NOTE = "Values in parentheses are the paper's (200 scenes per domain)."
 
@@ -143,8 +155,15 @@ def load_trials(paths) -> pa.Table:
 # Summary
 
 
-def summarize(table: pa.Table, backend: str | None = None) -> dict[tuple[str, str, str], Cell]:
-    """{(planner, predictor, domain): Cell} of means over all trials (failures included)."""
+def summarize(table: pa.Table, backend: str | None = None,
+              plan_column: str = "plan_s") -> dict[tuple[str, str, str], Cell]:
+    """{(planner, predictor, domain): Cell} of means over all trials (failures included).
+
+    `plan_column` (a key of `PLAN_NOTES`) is the column averaged into `Cell.plan`. A cell with
+    trials that lack it (tables written before plan_wall_s existed) shows NaN there.
+    """
+    if plan_column not in PLAN_NOTES:
+        raise ValueError(f"plan_column must be one of {tuple(PLAN_NOTES)}, got {plan_column!r}")
     backends = sorted(set(table.column("backend").to_pylist()))
     if backend is not None:
         if backend not in backends:
@@ -153,13 +172,18 @@ def summarize(table: pa.Table, backend: str | None = None) -> dict[tuple[str, st
         table = table.filter(pa.array(mask))
     elif len(backends) > 1:
         raise ValueError(f"trials of several backends {backends}: choose one with --backend")
-    cols = {c: np.asarray(table.column(c).to_pylist()) for c in
-            ("planner", "predictor", "domain", *_COLUMN_OF.values())}
+    if table.num_rows and table.column(plan_column).null_count == table.num_rows:
+        raise ValueError(f"no trial has {plan_column} (their tables predate it); "
+                         "show plan_s (--plan-column plan_s)")
+    column_of = {**_COLUMN_OF, "plan": plan_column}
+    keys = {c: np.asarray(table.column(c).to_pylist()) for c in ("planner", "predictor", "domain")}
+    values = {m: np.asarray(table.column(c).to_pylist(), dtype=np.float64)  # null -> NaN
+              for m, c in column_of.items()}
     cells = {}
-    for key in sorted(set(zip(cols["planner"], cols["predictor"], cols["domain"]))):
-        sel = ((cols["planner"] == key[0]) & (cols["predictor"] == key[1])
-               & (cols["domain"] == key[2]))
-        means = {m: float(np.mean(cols[c][sel].astype(np.float64))) for m, c in _COLUMN_OF.items()}
+    for key in sorted(set(zip(keys["planner"], keys["predictor"], keys["domain"]))):
+        sel = ((keys["planner"] == key[0]) & (keys["predictor"] == key[1])
+               & (keys["domain"] == key[2]))
+        means = {m: float(np.mean(v[sel])) for m, v in values.items()}
         cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), **means)
     return cells
 
@@ -194,7 +218,7 @@ def _block(cells, row, domain, paper: bool) -> list[str]:
 # Rendering
 
 
-def render_markdown(cells, paper: bool = False) -> str:
+def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s") -> str:
     head = ["Planner"]
     for d in DOMAINS:
         head += [f"{d.capitalize()}: {METRIC_TITLES[0]}", *METRIC_TITLES[1:], "n"]
@@ -206,14 +230,15 @@ def render_markdown(cells, paper: bool = False) -> str:
             vals += _block(cells, row, d, paper)
         lines.append("| " + " | ".join(vals) + " |")
     caption = CAPTION + (" " + PAPER_NOTE if paper else "")
-    return "**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n"
+    return ("**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n\n"
+            + "*Note:* " + PLAN_NOTES[plan_column] + "\n")
 
 
 def _latex_escape(text: str) -> str:
     return text.replace("%", r"\%").replace("&", r"\&").replace("_", r"\_")
 
 
-def render_latex(cells, paper: bool = False) -> str:
+def render_latex(cells, paper: bool = False, plan_column: str = "plan_s") -> str:
     k = len(METRICS) + 1  # columns per domain block, n included
     spec = "l" + "|".join(["r" * k] * len(DOMAINS))
     lines = [
@@ -241,7 +266,9 @@ def render_latex(cells, paper: bool = False) -> str:
         for d in DOMAINS:
             vals += [v.replace("–", "--") for v in _block(cells, row, d, paper)]
         lines.append(" & ".join(vals) + r" \\")
-    lines += [r"\bottomrule", r"\end{tabular}", r"\end{table*}"]
+    note = _latex_escape(PLAN_NOTES[plan_column])
+    lines += [r"\bottomrule", r"\end{tabular}",
+              r"\par\smallskip{\footnotesize Note: " + note + "}", r"\end{table*}"]
     return "\n".join(lines) + "\n"
 
 
@@ -302,25 +329,33 @@ def main(argv=None) -> int:
                         help="show the paper's value in parentheses beside each of ours")
     parser.add_argument("--backend", default=None,
                         help="keep only trials of this backend (needed if several are present)")
+    parser.add_argument("--plan-column", choices=tuple(PLAN_NOTES), default="plan_s",
+                        help="trial column shown as Plan (s): plan_s (batched plan time divided "
+                             "among the active scenes, default) or plan_wall_s (per-trial "
+                             "latency; only in tables that record it)")
     args = parser.parse_args(argv)
     try:
-        cells = summarize(load_trials(args.dirs), backend=args.backend)
+        cells = summarize(load_trials(args.dirs), backend=args.backend,
+                          plan_column=args.plan_column)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else Path(args.dirs[0]) / "table1"
-    paths = write(cells, out, paper=args.paper)
-    print(render_markdown(cells, paper=args.paper))
+    paths = write(cells, out, paper=args.paper, plan_column=args.plan_column)
+    print(render_markdown(cells, paper=args.paper, plan_column=args.plan_column))
     print("wrote " + ", ".join(map(str, paths)))
     return 0
 
 
-def write(cells, out: Path, paper: bool = False) -> tuple[Path, Path, Path]:
+def write(cells, out: Path, paper: bool = False,
+          plan_column: str = "plan_s") -> tuple[Path, Path, Path]:
     """Write `<out>.md`, `<out>.tex` and `<out>.png` (parents created); returns the paths."""
     md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    md_path.write_text(render_markdown(cells, paper=paper), encoding="utf-8")
-    tex_path.write_text(render_latex(cells, paper=paper), encoding="utf-8")
+    md_path.write_text(render_markdown(cells, paper=paper, plan_column=plan_column),
+                       encoding="utf-8")
+    tex_path.write_text(render_latex(cells, paper=paper, plan_column=plan_column),
+                        encoding="utf-8")
     plot(cells, png_path, paper=paper)
     return md_path, tex_path, png_path
 

@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 
 import blindjax.robot as R
+from blindjax import contact, sim
 from blindjax import world as W
 from blindjax.loop import Loop, LoopConfig, Task, partial_map
 from blindjax.planning.costs import CostConfig
 from blindjax.planning.lattice import action_delta
+from blindjax.sim.geometric import GeometricWorld
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
@@ -48,9 +50,10 @@ def build_task():
         hits = jax.vmap(lambda d, s=spheres: W.spheres_hit(GRID, d, s, margin))(dist)
         clear = ~np.asarray(hits).any(-1)
         assert clear[0] and clear[1] and (i == 0 or not clear[2]), (i, clear)  # 2: goal blocked
-    return Task(true_dist=edt(jnp.asarray(occ)), known_dist=edt(jnp.asarray(known)),
-                unknown=jnp.asarray(unknown), q_start=jnp.asarray(np.stack([q_start] * 3), jnp.float32),
+    task = Task(known_dist=edt(jnp.asarray(known)), unknown=jnp.asarray(unknown),
+                q_start=jnp.asarray(np.stack([q_start] * 3), jnp.float32),
                 q_goal=jnp.asarray(np.stack([q_goal] * 3), jnp.float32))
+    return task, GeometricWorld(true_dist=dist)
 
 
 @pytest.fixture(scope="module")
@@ -58,19 +61,22 @@ def task():
     return build_task()
 
 
-def make_loop(planner="chs", max_iters=6, mesh=None):
+def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None):
     cfg = LoopConfig(max_iters=max_iters, plan_timeout_s=120.0, eps=3.0, capacity=2 ** 15,
                      cost=CostConfig(planner=planner))
-    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, mesh=mesh)
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, executor=sim.make_backend("geometric", GRID, ROBOT),
+                localizer=contact.make_localizer("oracle", GRID, ROBOT), predictor=predictor,
+                mesh=mesh)
 
 
 def sub(task, idx):
+    """Scenes idx of a (task, world) pair."""
     return jax.tree.map(lambda x: x[idx] if x.ndim and x.shape[0] == 3 else x, task)
 
 
 @pytest.fixture(scope="module")
 def chs_run(task):
-    return make_loop("chs").run(task, np.array([7, 8, 9]))
+    return make_loop("chs").run(*task, np.array([7, 8, 9]))
 
 
 def test_outcomes_and_bookkeeping(chs_run):
@@ -81,15 +87,16 @@ def test_outcomes_and_bookkeeping(chs_run):
     # scene 1: nothing in the way -> one iteration, no contact
     assert m["success"][1] and m["num_iters"][1] == 1 and m["num_contacts"][1] == 0
     # scene 2: an unknown obstacle sits on the goal -> never succeeds; ends at the iteration
-    # limit, with no path proven, or with the search budget spent -- never with an error
-    assert not m["success"][2] and m["failure"][2] in ("max_iters", "no_path", "plan_timeout")
+    # limit, with no path proven, or with the node table full (the 120 s limit cannot bind)
+    assert not m["success"][2] and m["failure"][2] in ("max_iters", "no_path", "plan_capacity")
     np.testing.assert_allclose(m["total_s"], m["plan_s"] + m["exec_s"] + m["pred_s"])
     assert np.all(m["exec_s"] > 0) and np.all(m["plan_s"] > 0) and np.all(m["expansions"] > 0)
-    assert np.all(m["pred_s"] == 0)
+    assert np.all(m["plan_wall_s"] >= m["plan_s"])  # the batched call's wall time vs its share
+    assert np.all(m["pred_s"] >= 0)
 
 
 def test_batch_of_one_gives_the_same_outcome(task, chs_run):
-    one = make_loop("chs").run(sub(task, slice(0, 1)), np.array([7]))
+    one = make_loop("chs").run(*sub(task, slice(0, 1)), np.array([7]))
     for k in ("success", "num_iters", "num_contacts", "expansions", "failure"):
         assert one[k][0] == chs_run[k][0], k
     np.testing.assert_allclose(one["path_length"][0], chs_run["path_length"][0], rtol=1e-5)
@@ -97,7 +104,7 @@ def test_batch_of_one_gives_the_same_outcome(task, chs_run):
 
 
 def test_a_planner_that_cannot_succeed_stops_at_max_iters(task):
-    m = make_loop("cmax", max_iters=1).run(sub(task, slice(2, 3)), np.array([9]))
+    m = make_loop("cmax", max_iters=1).run(*sub(task, slice(2, 3)), np.array([9]))
     assert not m["success"][0]
     assert m["failure"][0] == "max_iters" and m["num_iters"][0] == 1
     assert m["num_contacts"][0] == 1
@@ -110,12 +117,13 @@ sys.path.insert(0, {tests!r})
 from test_loop import build_task, make_loop
 from blindjax.loop import scene_mesh
 assert jax.device_count() == 4, jax.devices()
-task = build_task()
+task, world = build_task()
 out = {{}}
 for name, mesh in (("plain", None), ("sharded", scene_mesh())):
-    m, belief = make_loop("chs", mesh=mesh).run(task, np.array([7, 8, 9]), return_belief=True)
+    m, belief = make_loop("chs", mesh=mesh).run(task, world, np.array([7, 8, 9]),
+                                                return_belief=True)
     out[name] = {{k: np.asarray(v).tolist() for k, v in m.items()
-                 if k not in ("plan_s", "pred_s", "total_s")}}
+                 if k not in ("plan_s", "plan_wall_s", "pred_s", "total_s")}}
     out[name]["z"] = np.asarray(belief.z).tolist()
     out[name]["n_kappa"] = np.asarray(belief.n_kappa).tolist()
     out[name]["sharded"] = len(belief.z.sharding.device_set)
@@ -152,7 +160,7 @@ def test_scenes_split_across_four_devices_give_the_same_trials():
 
 def test_progress_reports_every_iteration(task):
     calls = []
-    m = make_loop("chs", max_iters=3).run(sub(task, slice(0, 2)), np.array([7, 8]),
+    m = make_loop("chs", max_iters=3).run(*sub(task, slice(0, 2)), np.array([7, 8]),
                                           progress=lambda it, st: calls.append((it, st)))
     assert [it for it, _ in calls] == list(range(int(m["num_iters"].max())))
     assert calls[0][1]["active"] == 2 and calls[0][1]["plan_failed"] == 0
@@ -175,8 +183,8 @@ def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
     """Ŵ marks a contact in what the robot newly covered at q_col, never a voxel of the robot
     at the configuration it retracted to (that would prune every edge leaving it)."""
     loop = make_loop("wunknown", max_iters=2)
-    t = sub(task, slice(0, 1))
-    m, belief = loop.run(t, np.array([7]), return_belief=True)
+    t, w = sub(task, slice(0, 1))
+    m, belief = loop.run(t, w, np.array([7]), return_belief=True)
     assert m["num_contacts"][0] >= 1
     marked = np.argwhere(np.asarray(belief.contact[0]))
     assert len(marked) == m["num_contacts"][0]
@@ -184,7 +192,7 @@ def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
     here = robot_voxels_brute(q_now)
     assert not here[tuple(marked.T)].any()
     # and some edge leaves the robot's configuration (the regression: all 12 were pruned)
-    belief = loop.predict(belief, t.unknown)
+    belief = loop.with_levels(loop.predict(belief, t.unknown, jax.random.split(jax.random.key(0), 1)))
     data = jax.tree.map(lambda x: x[0], belief.data).replace(z_offset=belief.z[0])
     q_from = jnp.broadcast_to(jnp.asarray(q_now, jnp.float32), (12, 6))
     q_to = q_from + jnp.asarray(action_delta(6) * loop.resolution, jnp.float32)
@@ -199,3 +207,50 @@ def test_partial_map_free_beats_an_earlier_contact():
     np.testing.assert_array_equal(np.asarray(w), [0.0, 1.0, 0.0, 0.0])
     w = partial_map(jnp.zeros(4, bool), jnp.zeros(4, bool), jnp.ones(4, bool))
     np.testing.assert_array_equal(np.asarray(w), [0.5] * 4)
+
+
+class ConstantPredictor:
+    """A predictor that believes every unknown voxel occupied with probability `value` (or
+    returns whatever `out` makes of the maps): checks the protocol, not a model."""
+
+    name = "constant"
+    informative = True
+
+    def __init__(self, value=0.9, out=None):
+        self.value, self.out = value, out
+
+    def __call__(self, maps, keys):
+        assert keys.shape == maps.shape[:1]  # one key per scene
+        return self.out(maps) if self.out else jnp.full_like(maps, self.value)
+
+
+def test_known_voxels_are_reimposed_after_prediction(task):
+    t, _ = task
+    loop = make_loop("chs", predictor=ConstantPredictor(0.9))
+    assert loop.uses_estimate  # an informative predictor turns beta on for CHS
+    belief = loop.init_belief(t)
+    unknown = np.asarray(t.unknown)
+    free = np.zeros((3,) + GRID.shape, bool)
+    free[:, 20:24, 30:34, 15:18] = True  # inside the unknown region
+    contact = np.zeros_like(free)
+    contact[:, 25, 31, 16] = True
+    contact[:, 21, 31, 16] = True  # free and contact: free wins
+    belief = belief.replace(free=jnp.asarray(free), contact=jnp.asarray(contact))
+    w = np.asarray(loop.predict(belief, t.unknown, jax.random.split(jax.random.key(0), 3)).estimate)
+    want = np.where(unknown, 0.9, 0.0)[None].repeat(3, 0)
+    want[contact] = 1.0
+    want[free] = 0.0
+    np.testing.assert_allclose(w, want, atol=1e-7)
+    assert not make_loop("chs").uses_estimate and make_loop("wunknown").uses_estimate
+
+
+@pytest.mark.parametrize("out, message", [
+    (lambda m: m[..., :-1], r"returned shape \(3, 24, 40, 23\), expected \(3, 24, 40, 24\)"),
+    (lambda m: m.at[1, 2, 3, 4].set(jnp.nan), r"returned 1 value\(s\) .* first nan at index \(1, 2, 3, 4\)"),
+    (lambda m: m + 0.6, r"returned \d+ value\(s\) that are not occupancy probabilities in \[0, 1\], first 1.1"),
+])
+def test_a_bad_prediction_is_a_clear_error(task, out, message):
+    t, _ = task
+    loop = make_loop("chs", predictor=ConstantPredictor(out=out))
+    with pytest.raises(ValueError, match="predictor 'constant' " + message):
+        loop.predict(loop.init_belief(t), t.unknown, jax.random.split(jax.random.key(0), 3))

@@ -10,12 +10,14 @@ joint-space distance so that the lattice resolution does not change their meanin
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax
 import jax.numpy as jnp
 from flax import struct
 
 import blindjax.robot as robot_lib
+from blindjax.errors import config_error
 from blindjax.world import VoxelGrid, spheres_hit, spheres_hit_fields, swept_margin
 
 PLANNERS = ("chs", "cmax", "wunknown")
@@ -26,20 +28,28 @@ OCCUPANCY_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.8, 0.9)
 
 @dataclasses.dataclass(frozen=True)
 class CostConfig:
-    """Static weights of the cost models (documented defaults; see conf/planner/*.yaml).
+    """The cost model of a planner variant (`planner=` in conf/; one home for each default).
 
-    planner: 'chs' | 'cmax' | 'wunknown'. alpha: CHS weight (alpha >> beta, as in the paper).
-    beta: occupancy-penalty weight (0 disables c_W). cmax_delta: CMAX hypersphere radius in lattice
-    cells. cmax_penalty: CMAX weight. occupied_threshold: Ŵ-only pruning level (0.8 in the paper).
-    n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the last
-    `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of those
-    sphere samples (the nearest to any κ's box) are tested — both give a lower bound of the full
-    count, so CHS never prunes on it falsely.
+    planner: 'chs' | 'cmax' | 'wunknown'.
+    alpha: CHS weight, c_CHS = alpha (1/P - 1); 10 as UM-ARM-Lab's CHS (alpha >> beta, as in
+      the paper).
+    beta: occupancy-penalty weight of c_W, bounded, so it only biases the search. Vanilla CHS
+      and CMAX do not look at the occupancy estimate (paper, Results): for them beta applies
+      only with an informative (learned) predictor; Ŵ_unknown always uses it
+      (`uses_occupancy`).
+    cmax_delta: CMAX hypersphere radius in lattice cells (3 as in the CMAX reference).
+    cmax_penalty: CMAX inflated cost per unit distance at d = 1 cell (CMAX++ uses 100; 1e6
+      swamps float32).
+    occupied_threshold: Ŵ prunes edges through voxels above it (paper: 0.8).
+    n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the
+      last `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of
+      those sphere samples (the nearest to any κ's box) are tested — both give a lower bound of
+      the full count, so CHS never prunes on it falsely.
     """
 
     planner: str = "chs"
     alpha: float = 10.0
-    beta: float = 0.0
+    beta: float = 1.0
     cmax_delta: float = 3.0
     cmax_penalty: float = 100.0
     occupied_threshold: float = 0.8
@@ -49,16 +59,25 @@ class CostConfig:
 
     def __post_init__(self):
         if self.planner not in PLANNERS:
-            raise ValueError(f"unknown planner {self.planner!r}; choose one of {PLANNERS}")
+            raise config_error("planner", self.planner, f"one of {', '.join(PLANNERS)}")
         for name in ("alpha", "beta", "cmax_delta", "cmax_penalty"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
-        if not 0.0 < self.occupied_threshold < 1.0:
-            raise ValueError(f"occupied_threshold must be in (0, 1), got {self.occupied_threshold}")
+            value = getattr(self, name)
+            if not (value >= 0 and math.isfinite(value)):
+                raise config_error(name, value, "finite and >= 0")
         if self.occupied_threshold not in OCCUPANCY_LEVELS:
-            raise ValueError(f"occupied_threshold must be one of {OCCUPANCY_LEVELS}")
+            raise config_error("occupied_threshold", self.occupied_threshold,
+                               f"one of the occupancy levels {OCCUPANCY_LEVELS}")
+        if self.n_samples < 1:
+            raise config_error("n_samples", self.n_samples, ">= 1")
         if not 1 <= self.count_samples <= self.n_samples:
-            raise ValueError(f"count_samples must be in [1, n_samples={self.n_samples}]")
+            raise config_error("count_samples", self.count_samples,
+                               f"in [1, n_samples={self.n_samples}]")
+        if self.count_near < 1:
+            raise config_error("count_near", self.count_near, ">= 1")
+
+    def uses_occupancy(self, with_predictor: bool) -> bool:
+        """Does the edge cost read the occupancy estimate (c_W, and Ŵ's pruning)?"""
+        return self.planner == "wunknown" or (with_predictor and self.beta > 0)
 
 
 @struct.dataclass(frozen=True)
@@ -163,8 +182,13 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
     return counts.astype(jnp.int32)
 
 
-def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
-    """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`."""
+def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig,
+                   with_predictor: bool = False):
+    """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`.
+
+    with_predictor: an informative predictor supplies the occupancy estimate, so beta applies
+    to CHS and CMAX too (`CostConfig.uses_occupancy`).
+    """
     n, n_count = config.n_samples, config.count_samples
     t = jnp.arange(1, n + 1, dtype=jnp.float32) / n
     margin = swept_margin(grid)
@@ -195,7 +219,7 @@ def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
             pen = cmax_penalty(z_abs, action, data.invalid_z, data.invalid_action,
                                data.invalid_valid, config.cmax_delta)
             penalty += config.cmax_penalty * jnp.where(jnp.isinf(pen), 0.0, pen)
-        if config.beta > 0 or config.planner == "wunknown":
+        if config.uses_occupancy(with_predictor):
             hits = jnp.any(spheres_hit_fields(grid, data.level_dist, flat, margin), axis=-2)
             c_w = jnp.max(jnp.where(hits, levels, 0.0), axis=-1)
             penalty += config.beta * c_w

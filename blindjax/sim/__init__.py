@@ -1,0 +1,24 @@
+"""Execution backends: the execution record, its protocol, and the registry of backends.
+
+    backend = sim.make_backend("geometric", grid, robot)      # or a GeometricConfig
+    ex = backend(paths, n_vertices, backend.world_of(scenes), keys)
+"""
+
+from blindjax.registry import Registry
+from blindjax.sim.execution import Execution, ExecutionTruth, Executor, JointSignals
+from blindjax.sim.geometric import GeometricBackend, GeometricConfig, GeometricWorld
+
+BACKENDS = Registry("backend")
+BACKENDS.register("geometric", GeometricBackend, GeometricConfig,
+                  "swept-volume test against the true occupancy (the paper's simulation)")
+
+
+def make_backend(name: str, grid, robot, config=None) -> Executor:
+    """The registered backend `name` for this grid and robot (config: its settings
+    dataclass; None = the defaults)."""
+    entry = BACKENDS.get(name)
+    return entry.factory(grid, robot, entry.config() if config is None else config)
+
+
+__all__ = ["BACKENDS", "Execution", "ExecutionTruth", "Executor", "GeometricBackend",
+           "GeometricConfig", "GeometricWorld", "JointSignals", "make_backend"]

@@ -1,10 +1,12 @@
-"""The paper's geometric execution operator M(q, π), batched over scenes.
+"""The paper's geometric execution operator M(q, π), batched over scenes (`backend=geometric`).
 
 Edges run in order. On the first edge whose swept volume meets the true occupancy the robot
 stops at the first-contact configuration q_col (found on a finer sampling of that edge), the
 contact is reported, and the robot retracts to the edge's start. Every completed edge certifies
 its swept volume as free. Collisions use the world module's voxelization rule, so the simulator
-and the planner agree on what "in collision" means.
+and the planner agree on what "in collision" means. The backend's world is the distance field
+of each scene's true occupancy; the contact estimate is left to a localizer
+(`blindjax.contact`), which the paper's simulation feeds with the true contact point.
 """
 
 from __future__ import annotations
@@ -16,62 +18,43 @@ import jax.numpy as jnp
 from flax import struct
 
 import blindjax.robot as robot_lib
-from blindjax.world import VoxelGrid, sphere_voxels, spheres_hit, swept_margin
+from blindjax.errors import config_error
+from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+from blindjax.world import VoxelGrid, distance_field, free_of_spheres, spheres_hit, swept_margin
 
 FINE_SAMPLES = 32  # q_col within 1/32 of an edge: well under a voxel of travel
 
 
 @dataclasses.dataclass(frozen=True)
-class ExecutionConfig:
-    """Simulated robot timing and contact noise (defaults in conf/backend/geometric.yaml).
+class GeometricConfig:
+    """Simulated robot timing (conf/backend/geometric.yaml gives the reasons).
 
     joint_speed (rad/s) and joint_accel (rad/s^2): a cautious trapezoidal profile over the
     joint-space length of each executed segment; settle_s: pause per contact (detection,
-    stop, retract settling); contact_noise_m: std of the simulated contact estimate per axis.
+    stop, retract settling); n_samples: collision samples per edge.
     """
 
     joint_speed: float = 0.3
     joint_accel: float = 1.0
     settle_s: float = 1.0
-    contact_noise_m: float = 0.03
     n_samples: int = 4
 
     def __post_init__(self):
         for name in ("joint_speed", "joint_accel"):
-            if getattr(self, name) <= 0:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.settle_s < 0 or self.contact_noise_m < 0:
-            raise ValueError("settle_s and contact_noise_m must be >= 0")
+            if not getattr(self, name) > 0:
+                raise config_error(name, getattr(self, name), "> 0")
+        if not self.settle_s >= 0:
+            raise config_error("settle_s", self.settle_s, ">= 0")
+        if self.n_samples < 2:
+            raise config_error("n_samples", self.n_samples, ">= 2")
 
 
 @struct.dataclass(frozen=True)
-class Execution:
-    """Outcome of executing one path (add a leading axis for a batch).
+class GeometricWorld:
+    """The geometric backend's view of B scenes: true_dist (B, X, Y, Z), the distance field
+    of each scene's true occupancy."""
 
-    reached: bool, the whole path ran. contact: bool. n_done: int32 edges completed.
-    q_end: (D,) where the robot stands afterwards (the colliding edge's start after retracting).
-    failed_edge: int32 index of the colliding edge (-1 if none). q_col: (D,) first contact.
-    contact_point, estimate_point: (3,) true and estimated (noisy, projected) contact points.
-    contact_link, estimate_link, first_link: int32 links of the true point, of the estimate, and
-      the most proximal link in contact (CHS hypotheses span first_link .. 6).
-    exec_s: simulated execution time. path_length: joint-space length moved (out and back).
-    free: (X, Y, Z) bool voxels certified free by the completed edges.
-    """
-
-    reached: jax.Array
-    contact: jax.Array
-    n_done: jax.Array
-    q_end: jax.Array
-    failed_edge: jax.Array
-    q_col: jax.Array
-    contact_point: jax.Array
-    estimate_point: jax.Array
-    contact_link: jax.Array
-    estimate_link: jax.Array
-    first_link: jax.Array
-    exec_s: jax.Array
-    path_length: jax.Array
-    free: jax.Array
+    true_dist: jax.Array
 
 
 def trapezoid_time(length, speed, accel):
@@ -86,13 +69,13 @@ def _samples(q0, q1, n):
     return (1.0 - t[:, None]) * q0 + t[:, None] * q1, t
 
 
-def make_executor(grid: VoxelGrid, robot: robot_lib.Robot, config: ExecutionConfig):
-    """`execute(path (L, D), n_vertices, true_dist (X,Y,Z), key) -> Execution` for one scene."""
+def make_execute_one(grid: VoxelGrid, robot: robot_lib.Robot, config: GeometricConfig):
+    """`execute(path (L, D), n_vertices, true_dist (X,Y,Z)) -> Execution` for one scene."""
     margin = swept_margin(grid)
     max_radius = float(jnp.max(robot.sphere_radius))
     n = config.n_samples
 
-    def execute(path, n_vertices, true_dist, key):
+    def execute(path, n_vertices, true_dist):
         n_edges = path.shape[0] - 1
         q0, q1 = path[:-1], path[1:]
         qs = jax.vmap(lambda a, b: _samples(a, b, n)[0])(q0, q1)  # (E, T, D)
@@ -113,13 +96,12 @@ def make_executor(grid: VoxelGrid, robot: robot_lib.Robot, config: ExecutionConf
         q_col = fine[k]
         first_link = jnp.min(jnp.where(fine_hit[k], robot.sphere_link, 99)).astype(jnp.int32)
 
+        # The true contact point: the surface sample nearest the obstacle at q_col.
         pts, _ = robot_lib.surface_points(robot, q_col)  # (P, 3)
         idx = grid.clip(grid.world_to_index(pts))
         clearance = true_dist[idx[:, 0], idx[:, 1], idx[:, 2]]
         clearance += jnp.linalg.norm(pts - grid.index_to_world(idx), axis=-1)
         i_true = jnp.argmin(clearance)
-        noisy = pts[i_true] + config.contact_noise_m * jax.random.normal(key, (3,))
-        i_est = jnp.argmin(jnp.sum(jnp.square(pts - noisy), axis=-1))
 
         seg = jnp.linalg.norm(q1 - q0, axis=-1)
         done_len = jnp.sum(jnp.where(jnp.arange(n_edges) < n_done, seg, 0.0))
@@ -129,22 +111,38 @@ def make_executor(grid: VoxelGrid, robot: robot_lib.Robot, config: ExecutionConf
         exec_s += jnp.where(contact, trapezoid_time(back_len, config.joint_speed,
                                                     config.joint_accel) + config.settle_s, 0.0)
 
-        # Free space from the completed edges: their last two samples with the swept margin
-        # (a subset of S(e), hence certainly free).
-        done_mask = jnp.arange(n_edges) < n_done
-
-        def add_free(free, inputs):
-            sph, ok = inputs
-            stamp = sphere_voxels(grid, sph[n - 2:].reshape(-1, 4), margin, max_radius)
-            return free | (stamp & ok), None
-
-        free, _ = jax.lax.scan(add_free, jnp.zeros(grid.shape, bool), (spheres, done_mask))
+        free = free_of_spheres(grid, spheres, jnp.arange(n_edges) < n_done, max_radius)
         q_end = jnp.where(contact, q0[e], path[jnp.maximum(n_vertices - 1, 0)])
+        truth = ExecutionTruth(contact_point=pts[i_true],
+                               contact_link=robot.surface_link[i_true].astype(jnp.int32),
+                               first_link=first_link)
         return Execution(
-            reached=~contact, contact=contact, n_done=n_done, q_end=q_end,
-            failed_edge=failed.astype(jnp.int32), q_col=q_col,
-            contact_point=pts[i_true], estimate_point=pts[i_est],
-            contact_link=robot.surface_link[i_true], estimate_link=robot.surface_link[i_est],
-            first_link=first_link, exec_s=exec_s, path_length=out_len + back_len, free=free)
+            reached=~contact, contact=contact, n_done=n_done,
+            failed_edge=failed.astype(jnp.int32), q_col=q_col, q_end=q_end, exec_s=exec_s,
+            path_length=out_len + back_len, free=free, signals=JointSignals.empty(path.shape[-1]),
+            truth=truth)
 
     return execute
+
+
+_distance_fields = jax.jit(jax.vmap(distance_field, in_axes=(None, 0)))
+
+
+class GeometricBackend:
+    """`backend=geometric`: the swept-volume test against each scene's true occupancy."""
+
+    name = "geometric"
+
+    def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot,
+                 config: GeometricConfig = GeometricConfig()):
+        self.grid, self.robot, self.config = grid, robot, config
+        one = make_execute_one(grid, robot, config)
+        self._execute = jax.jit(jax.vmap(one))
+
+    def world_of(self, scenes) -> GeometricWorld:
+        return GeometricWorld(true_dist=_distance_fields(scenes.grid,
+                                                         jnp.asarray(scenes.occupancy)))
+
+    def __call__(self, paths, n_vertices, world: GeometricWorld, keys) -> Execution:
+        del keys  # the geometric backend is deterministic
+        return self._execute(paths, n_vertices, world.true_dist)

@@ -18,7 +18,9 @@ from blindjax.world.primitives import (
     signed_distance,
 )
 from blindjax.world.swept import (
+    certified_free,
     edge_collision,
+    free_of_spheres,
     lever_arms,
     n_samples,
     robot_voxels,
@@ -33,8 +35,8 @@ from blindjax.world.swept import (
 
 __all__ = [
     "BOX", "CAPSULE", "CYLINDER", "NO_OBSTACLE", "VOXEL_SIZE", "Primitives", "VoxelGrid", "box",
-    "capsule", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
-    "edge_collision", "empty", "lever_arms", "n_samples", "pad", "rasterize", "robot_voxels",
+    "capsule", "certified_free", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
+    "edge_collision", "empty", "free_of_spheres", "lever_arms", "n_samples", "pad", "rasterize", "robot_voxels",
     "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "spheres_hit_fields",
     "squared_index_distance",
     "swept_count", "swept_margin", "swept_volume",

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import flax.struct
 import jax
 import jax.numpy as jnp
@@ -20,25 +22,31 @@ class VoxelGrid:
       origin: (3,) world position of the grid's minimum corner (not a voxel centre).
       voxel_size: static edge length in metres.
       shape: static (X, Y, Z) voxel counts.
+
+    `VoxelGrid(origin, voxel_size, shape)` validates its fields and makes a list, tuple or numpy
+    origin a float32 (3,) jax array. A jax array or tracer origin is kept as it is: JAX rebuilds
+    the grid with tracers, abstract values, batched arrays or placeholders as `origin`.
     """
 
     origin: jax.Array
     voxel_size: float = flax.struct.field(pytree_node=False)
     shape: tuple[int, int, int] = flax.struct.field(pytree_node=False)
 
+    def __post_init__(self):
+        if isinstance(self.origin, (list, tuple, np.ndarray)):
+            object.__setattr__(self, "origin", _as_origin(self.origin))
+        object.__setattr__(self, "voxel_size", _as_voxel_size(self.voxel_size))
+        object.__setattr__(self, "shape", _as_shape(self.shape))
+
     @classmethod
     def create(cls, origin, shape, voxel_size: float = VOXEL_SIZE) -> VoxelGrid:
-        """Validated constructor: origin (3,), shape three positive ints, voxel_size > 0."""
-        origin = errors.as_array("origin", origin, (3,))
-        if origin.shape != (3,):
-            raise ValueError(f"origin must have shape (3,), got {origin.shape}")
-        shape_t = tuple(int(s) for s in np.asarray(shape).reshape(-1))
-        if len(shape_t) != 3 or min(shape_t) < 1 or shape_t != tuple(np.asarray(shape).ravel()):
-            raise ValueError(f"shape must be three positive integers, got {shape}")
-        voxel_size = float(voxel_size)
-        if not np.isfinite(voxel_size) or voxel_size <= 0.0:
-            raise ValueError(f"voxel_size must be positive, got {voxel_size}")
-        return cls(jnp.asarray(origin, jnp.float32), voxel_size, shape_t)
+        """Validated constructor: origin (3,), shape three positive ints, voxel_size > 0.
+
+        Unlike the direct constructor it also checks a concrete jax array origin.
+        """
+        if isinstance(origin, jax.Array) and errors.is_concrete(origin):
+            origin = np.asarray(origin)
+        return cls(origin, voxel_size, shape)
 
     @property
     def size(self) -> int:
@@ -78,6 +86,39 @@ class VoxelGrid:
         _, ny, nz = self.shape
         flat = (idx[..., 0] * ny + idx[..., 1]) * nz + idx[..., 2]
         return jnp.where(self.contains(idx), flat, self.size)
+
+
+def _as_origin(value) -> jax.Array:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"origin must be three numbers (x, y, z), got {value!r}") from None
+    if arr.shape != (3,):
+        raise ValueError(f"origin must have shape (3,), got shape {arr.shape}: {value!r}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"origin must be finite, got {arr.tolist()}")
+    return jnp.asarray(arr, jnp.float32)
+
+
+def _as_voxel_size(value) -> float:
+    try:
+        size = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"voxel_size must be a positive number, got {value!r}") from None
+    if not (math.isfinite(size) and size > 0.0):
+        raise ValueError(f"voxel_size must be positive and finite, got {value!r}")
+    return size
+
+
+def _as_shape(value) -> tuple[int, int, int]:
+    try:
+        dims = tuple(int(n) for n in value)
+        exact = dims == tuple(value)  # False for 2.5 or "2"
+    except (TypeError, ValueError):
+        exact = False
+    if not exact or len(dims) != 3 or min(dims) < 1:
+        raise ValueError(f"shape must be three positive integers, got {value!r}")
+    return dims
 
 
 def check_grid(grid: VoxelGrid, other, name: str = "array", other_grid_name: str = "grid"):

@@ -340,3 +340,36 @@ def sphere_count(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
     spheres = _check_spheres("spheres", spheres)
     kappa_idx, kappa_valid = _check_kappa(kappa_idx, kappa_valid)
     return _count(grid, spheres, float(margin), kappa_idx, kappa_valid)
+
+
+def free_of_spheres(grid: VoxelGrid, edge_spheres, done, max_radius: float) -> jax.Array:
+    """bool (X, Y, Z): voxels certified free by completed edges, from their sphere samples.
+
+    edge_spheres: (E, T, S, 4) spheres at the samples t = k / T of each edge; done: (E,) bool,
+    the edges that ran to their end. Each completed edge contributes its last two samples with
+    the swept margin: a subset of its swept volume S(e), hence certainly free. (All of S(e)
+    would certify more; the planner's own CHS count reads the same two samples.)
+    """
+    t = edge_spheres.shape[-3]
+    margin = swept_margin(grid)
+
+    def add(free, inputs):
+        sph, ok = inputs
+        stamp = sphere_voxels(grid, sph[max(t - 2, 0):].reshape(-1, 4), margin, max_radius)
+        return free | (stamp & ok), None
+
+    free, _ = jax.lax.scan(add, jnp.zeros(grid.shape, bool), (edge_spheres, done))
+    return free
+
+
+def certified_free(grid: VoxelGrid, robot, path, n_done, n_samples: int = 4) -> jax.Array:
+    """bool (X, Y, Z): voxels that the first `n_done` edges of `path` (L, D) certify free.
+
+    A backend-independent fact: whatever executed the path (simulator or real arm), an edge
+    that completed without a detected contact swept free space. n_samples: samples per edge.
+    """
+    path = jnp.asarray(path, jnp.float32)
+    q0, q1 = path[:-1], path[1:]
+    spheres = _edge_spheres(robot, q0, q1, int(n_samples))
+    done = jnp.arange(q0.shape[0]) < n_done
+    return free_of_spheres(grid, spheres, done, _robot_max_radius(robot))

@@ -9,7 +9,7 @@
 #   python -m experiments.tables multirun/table1/<time> --out results/tables/table1 --paper
 n_scenes: 200      # paper: 200 random problem instances per domain
 batch_size: 200    # one batched loop call per job on a GPU
-planner:
+loop:
   pop_batch: 256   # a GPU pays off with hundreds of nodes expanded per step and scene
   # A batched pop advances the frontier about one edge per step, and each step adds up to
   # pop_batch * 12 nodes: 2^16 slots fill after ~21 steps, short of a 60-100 edge path, so the
@@ -24,6 +24,6 @@ hydra:
     params:
       domain: pipes,shelf
       planner: chs,cmax,wunknown
-      # The paper's predictor rows need trained predictors: change to none,cnn,diffusion once
-      # blindjax.occupancy provides them (the runner refuses cnn/diffusion until then).
+      # The paper's predictor rows need trained predictors: add cnn,diffusion once
+      # blindjax.occupancy registers them.
       predictor: none

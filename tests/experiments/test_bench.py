@@ -7,7 +7,7 @@ import pytest
 import blindjax.robot as robot_lib
 from blindjax.loop import task_of
 from blindjax.world import scenes
-from experiments.bench import _hypotheses
+from experiments.bench import hypotheses
 
 
 @pytest.mark.slow
@@ -17,7 +17,8 @@ def test_benchmark_hypotheses_hold_a_true_contact_voxel_in_the_unknown_region():
     unknown = sc.unknown_mask()
     occ = np.asarray(sc.occupancy[0])
     known = np.asarray(sc.known_occupancy[0])
-    data = _hypotheses(sc.grid, robot, task_of(sc), 12, jax.random.key(0))
+    true_dist = task_of(sc, full_knowledge=True).known_dist
+    data = hypotheses(sc.grid, robot, task_of(sc), true_dist, 12, jax.random.key(0))
     idx = np.asarray(data.kappa_idx[0])
     valid = np.asarray(data.kappa_valid[0])
     exact = np.asarray(data.kappa_exact[0])

@@ -11,13 +11,19 @@ from hydra import compose, initialize_config_dir
 from hydra.errors import ConfigCompositionException
 from omegaconf import OmegaConf
 
+from blindjax.contact import OracleConfig
+from blindjax.loop import LoopConfig
+from blindjax.occupancy import NoPredictorConfig
+from blindjax.planning.costs import CostConfig
+from blindjax.sim import GeometricConfig
 from experiments import config as C
 
 GROUP_OPTIONS = {
     "domain": ["pipes", "shelf", "empty"],
     "planner": ["chs", "cmax", "wunknown"],
-    "predictor": ["none", "cnn", "diffusion"],
+    "predictor": ["none"],
     "backend": ["geometric"],
+    "contact": ["oracle"],
 }
 
 
@@ -35,65 +41,82 @@ def error_text(exc: BaseException) -> str:
     return "\n".join(parts)
 
 
-def test_defaults():
+def test_defaults_are_the_library_dataclasses_defaults():
     spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
     assert spec == C.RunSpec(
-        seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out",
-        loop=C.LoopSpec(max_iters=20, plan_timeout_s=5.0),
-        domain=C.DomainSpec("pipes"),
-        planner=C.PlannerSpec(name="chs", eps=2.0, alpha=10.0, beta=1.0, cmax_delta=3,
-                              cmax_penalty=100.0, occupied_threshold=0.8, resolution_rad=None,
-                              pop_batch=64, capacity=65536),
-        predictor=C.PredictorSpec("none"),
-        backend=C.BackendSpec(name="geometric", joint_speed=0.3, joint_accel=1.0, settle_s=1.0,
-                              contact_noise_m=0.03))
+        seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out", domain="pipes",
+        loop=LoopConfig(), backend=C.StageSpec("geometric", GeometricConfig()),
+        contact=C.StageSpec("oracle", OracleConfig()),
+        predictor=C.StageSpec("none", NoPredictorConfig()))
+    assert spec.planner == "chs" and spec.loop.cost == CostConfig(planner="chs")
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seed = 1
 
 
 @pytest.mark.parametrize("group, option",
                          [(g, o) for g, opts in GROUP_OPTIONS.items() for o in opts])
-def test_every_group_option_composes(group, option):
+def test_every_group_option_composes_to_plain_library_values(group, option):
     spec = C.to_spec(compose_conf([f"{group}={option}"]), output_dir="out")
-    section = getattr(spec, group)
-    assert section.name == option and type(section.name) is str
+    if group == "domain":
+        assert spec.domain == option
+        return
+    section = spec.loop.cost if group == "planner" else getattr(spec, group).config
+    if group == "planner":
+        assert section.planner == option
+    else:
+        assert getattr(spec, group).name == option
     # Plain values only: the library never sees OmegaConf or enums.
     for f in dataclasses.fields(section):
-        assert type(getattr(section, f.name)) in (str, int, float, type(None))
+        assert type(getattr(section, f.name)) in (str, int, float, bool, type(None), tuple)
 
 
-@pytest.mark.parametrize("group", GROUP_OPTIONS)
-def test_yaml_defaults_agree_with_the_schema(group):
-    """The yaml files restate the schema defaults with reasons; they must not drift apart."""
-    schema = C.GROUP_SCHEMAS[group]
-    for option in GROUP_OPTIONS[group]:
-        node = compose_conf([f"{group}={option}"])[group]
-        for f in dataclasses.fields(schema):
-            if f.name != "name":
-                assert node[f.name] == f.default, (group, option, f.name)
+@pytest.mark.parametrize("section, cls", [
+    ("loop", LoopConfig), ("planner", CostConfig), ("backend", GeometricConfig),
+    ("contact", OracleConfig)])
+def test_every_setting_has_one_home(section, cls):
+    """The composed config holds exactly the library dataclass's fields and defaults (the
+    schema is derived from it; the yaml files restate no value)."""
+    node = OmegaConf.to_container(compose_conf(["~experiment"])[section])
+    node.pop("name", None)
+    want = {f.name: f.default for f in dataclasses.fields(cls)
+            if not dataclasses.is_dataclass(f.default)}
+    want.pop("planner", None)  # the planner's name is the option's `name`
+    assert node == want
 
 
-def test_schema_and_spec_have_the_same_fields():
-    pairs = [(C.PlannerConfig, C.PlannerSpec), (C.BackendConfig, C.BackendSpec),
-             (C.DomainConfig, C.DomainSpec), (C.PredictorConfig, C.PredictorSpec),
-             (C.LoopConfig, C.LoopSpec)]
-    for schema, spec in pairs:
-        assert [f.name for f in dataclasses.fields(schema)] == \
-               [f.name for f in dataclasses.fields(spec)]
-    top = {f.name for f in dataclasses.fields(C.Config)}
-    assert top == {f.name for f in dataclasses.fields(C.RunSpec)}
+def test_no_two_classes_share_a_name():
+    import importlib
+    import inspect
+    import pkgutil
+
+    import blindjax
+
+    seen = {}
+    modules = [m.name for m in pkgutil.walk_packages(blindjax.__path__, "blindjax.")
+               if "render" not in m.name] + ["experiments.config", "experiments.run"]
+    for name in modules:
+        for cls_name, cls in inspect.getmembers(importlib.import_module(name), inspect.isclass):
+            if cls.__module__ == name:
+                assert cls_name not in seen, f"{cls_name} in {seen.get(cls_name)} and {name}"
+                seen[cls_name] = name
+    assert "LoopConfig" in seen and seen["LoopConfig"] == "blindjax.loop"
 
 
 def test_overrides_are_typed():
-    spec = C.to_spec(compose_conf(["planner.eps=3", "n_scenes=10", "loop.max_iters=5",
-                                   "backend.joint_speed=0.5", "seed=7"]), output_dir="o")
-    assert spec.planner.eps == 3.0 and type(spec.planner.eps) is float
-    assert (spec.n_scenes, spec.loop.max_iters, spec.backend.joint_speed, spec.seed) == \
+    spec = C.to_spec(compose_conf(["loop.eps=3", "n_scenes=10", "loop.max_iters=5",
+                                   "backend.joint_speed=0.5", "seed=7", "contact.noise_m=0",
+                                   "planner.alpha=2", "loop.resolution=[0.1,0.1,0.1,0.2,0.3,0.3]"]),
+                     output_dir="o")
+    assert spec.loop.eps == 3.0 and type(spec.loop.eps) is float
+    assert (spec.n_scenes, spec.loop.max_iters, spec.backend.config.joint_speed, spec.seed) == \
            (10, 5, 0.5, 7)
+    assert spec.contact.config.noise_m == 0.0 and spec.loop.cost.alpha == 2.0
+    assert spec.loop.resolution == (0.1, 0.1, 0.1, 0.2, 0.3, 0.3)
 
 
 @pytest.mark.parametrize("override, key", [
     ("planner.epz=3", "planner.epz"),
+    ("planner.eps=3", "planner.eps"),  # the search's settings live in loop:
     ("loop.max_iter=3", "loop.max_iter"),
     ("n_scene=3", "n_scene"),
 ])
@@ -103,11 +126,10 @@ def test_typo_in_override_key_fails(override, key):
 
 
 @pytest.mark.parametrize("override, key, says", [
-    ("planner.eps=abc", "planner.eps", "could not be converted to Float"),
+    ("loop.eps=abc", "loop.eps", "could not be converted to Float"),
     ("n_scenes=1.5", "n_scenes", "could not be converted to Integer"),
-    ("planner.capacity=big", "planner.capacity", "could not be converted to Integer"),
-    ("planner.name=astar", "planner.name", "expected one of [chs, cmax, wunknown]"),
-    ("domain.name=kitchen", "domain.name", "expected one of [pipes, shelf, empty]"),
+    ("loop.capacity=big", "loop.capacity", "could not be converted to Integer"),
+    ("planner.alpha=lots", "planner.alpha", "could not be converted to Float"),
 ])
 def test_wrong_type_in_override_fails(override, key, says):
     with pytest.raises(ConfigCompositionException) as info:
@@ -119,6 +141,20 @@ def test_wrong_type_in_override_fails(override, key, says):
 def test_unknown_group_option_lists_the_choices():
     with pytest.raises(Exception, match=r"Could not find 'planner/astar'(.|\n)*cmax"):
         compose_conf(["planner=astar"])
+    with pytest.raises(Exception, match=r"Could not find 'predictor/cnn'(.|\n)*none"):
+        compose_conf(["predictor=cnn"])
+
+
+@pytest.mark.parametrize("override, says", [
+    ("planner.name=astar", "config key planner.name='astar': must be one of chs, cmax, wunknown"),
+    ("domain.name=kitchen", "unknown scene domain 'kitchen'; valid domains: "),
+    ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric"),
+    ("contact.name=cpf", "unknown contact localizer 'cpf'; registered: oracle"),
+    ("predictor.name=cnn", "unknown predictor 'cnn'; registered: none"),
+])
+def test_an_unknown_stage_name_lists_the_registered_ones(override, says):
+    with pytest.raises(ValueError, match=says.replace("(", r"\(")):
+        C.to_spec(compose_conf([override]), output_dir="o")
 
 
 def test_typo_or_wrong_type_in_a_yaml_file_fails(tmp_path):
@@ -126,11 +162,11 @@ def test_typo_or_wrong_type_in_a_yaml_file_fails(tmp_path):
     shutil.copytree(C.CONFIG_DIR, conf)
     chs = conf / "planner" / "chs.yaml"
     good = chs.read_text()
-    chs.write_text(good.replace("alpha: 10.0", "alpah: 10.0"))
-    with pytest.raises(ConfigCompositionException, match="Key 'alpah' not in 'PlannerConfig'"):
+    chs.write_text(good + "alpah: 10.0\n")
+    with pytest.raises(ConfigCompositionException, match="Key 'alpah' not in 'PlannerSchema'"):
         compose_conf(config_dir=conf)
-    chs.write_text(good.replace("pop_batch: 64", "pop_batch: lots"))
-    with pytest.raises(ConfigCompositionException, match="full_key: planner.pop_batch"):
+    chs.write_text(good + "count_near: lots\n")
+    with pytest.raises(ConfigCompositionException, match="full_key: planner.count_near"):
         compose_conf(config_dir=conf)
 
 
@@ -138,10 +174,14 @@ def test_added_key_and_bad_ranges_are_caught_by_to_spec():
     # `+key=value` bypasses the schema on purpose; to_spec still refuses it.
     with pytest.raises(ValueError, match="unknown config key planner.gamma"):
         C.to_spec(compose_conf(["+planner.gamma=1"]), output_dir="o")
-    for override, key in [("planner.eps=0.5", "planner.eps"), ("n_scenes=0", "n_scenes"),
+    for override, key in [("loop.eps=0.5", "loop.eps"), ("n_scenes=0", "n_scenes"),
                           ("batch_size=0", "batch_size"), ("devices=0", "devices"),
                           ("planner.occupied_threshold=1.5", "planner.occupied_threshold"),
+                          ("planner.alpha=-1", "planner.alpha"),
                           ("backend.joint_speed=0", "backend.joint_speed"),
+                          ("contact.noise_m=-0.1", "contact.noise_m"),
+                          ("loop.resolution=[0.1,0.1]", "loop.resolution"),
+                          ("loop.capacity=16", "loop.capacity"),
                           ("loop.plan_timeout_s=inf", "loop.plan_timeout_s")]:
         with pytest.raises(ValueError, match=f"config key {key}="):
             C.to_spec(compose_conf([override]), output_dir="o")
@@ -180,7 +220,7 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
         @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
         def main(cfg):
             spec = to_spec(cfg)
-            print("JOB", spec.domain.name, spec.planner.name, spec.n_scenes, spec.output_dir)
+            print("JOB", spec.domain, spec.planner, spec.n_scenes, spec.output_dir)
 
         main()
     """))
@@ -203,6 +243,8 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
 def test_resume_key_ignores_what_may_change_on_resume():
     a = C.to_spec(compose_conf(["n_scenes=4", "batch_size=2"]), output_dir="a")
     b = C.to_spec(compose_conf(["n_scenes=200", "batch_size=50", "devices=1"]), output_dir="b")
-    c = C.to_spec(compose_conf(["planner.eps=3"]), output_dir="a")
+    c = C.to_spec(compose_conf(["loop.eps=3"]), output_dir="a")
     assert C.resume_key(a) == C.resume_key(b) != C.resume_key(c)
-    assert C.resume_key(a)["planner"]["name"] == "chs" and "output_dir" not in C.resume_key(a)
+    key = C.resume_key(a)
+    assert key["loop"]["cost"]["planner"] == "chs" and "output_dir" not in key
+    assert key["backend"] == {"name": "geometric", "config": dataclasses.asdict(GeometricConfig())}

@@ -16,7 +16,7 @@ from experiments import run as R
 from experiments.config import CONFIG_DIR, to_spec
 
 ROOT = Path(__file__).resolve().parents[2]
-TIMING = {"plan_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices"}
+TIMING = {"plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices"}
 
 
 def spec_for(out, *overrides):
@@ -46,6 +46,7 @@ def test_a_job_writes_one_row_per_scene(first_run):
         assert r["success"] and r["failure"] == "" and r["num_contacts"] == 0
         assert r["domain"] == "empty" and r["planner"] == "chs" and r["predictor"] == "none"
         assert r["total_s"] == pytest.approx(r["plan_s"] + r["exec_s"] + r["pred_s"])
+        assert r["plan_wall_s"] >= r["plan_s"] > 0
     assert len({r["scene_seed"] for r in got}) == 3
 
 
@@ -77,12 +78,12 @@ def test_a_killed_job_resumes_without_losing_or_duplicating(tmp_path):
     assert [r["scene_index"] for r in got] == [0, 1, 2]
 
 
-def test_unavailable_predictor_and_bad_override_are_clear_errors(tmp_path):
-    with pytest.raises(ValueError, match="not available yet"):
-        R.Job(spec_for(tmp_path, "predictor=cnn"))
+def test_unregistered_stage_and_bad_override_are_clear_errors(tmp_path):
+    with pytest.raises(ValueError, match="unknown predictor 'cnn'; registered: none"):
+        R.Job(spec_for(tmp_path, "predictor.name=cnn"))
     proc = subprocess.run([sys.executable, "-m", "experiments.run", "~experiment",
-                           "planner.eps=fast"], cwd=ROOT, capture_output=True, text=True)
-    assert proc.returncode != 0 and "planner.eps" in proc.stderr
+                           "loop.eps=fast"], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode != 0 and "loop.eps" in proc.stderr
 
 
 @pytest.mark.slow

@@ -1,4 +1,4 @@
-"""TrialStore: resume after a kill, atomic files, dedupe, schema errors."""
+"""TrialStore: resume after a kill, atomic files, dedupe, schema errors, older files."""
 
 import os
 import signal
@@ -6,16 +6,26 @@ import subprocess
 import sys
 import textwrap
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from experiments.store import PARTS_DIR, SCHEMA, TRIALS_FILE, TrialStore, validate_rows
+from experiments.store import (
+    ADDED_COLUMNS,
+    FAILURES,
+    PARTS_DIR,
+    SCHEMA,
+    TRIALS_FILE,
+    TrialStore,
+    validate_rows,
+)
 
 
 def trial(i, **changes):
     row = {
-        "success": i % 3 != 0, "num_iters": 1 + i % 5, "plan_s": 0.1 * i, "exec_s": 10.0 + i,
+        "success": i % 3 != 0, "num_iters": 1 + i % 5, "plan_s": 0.1 * i,
+        "plan_wall_s": 0.25 * i, "exec_s": 10.0 + i,
         "pred_s": 0.0, "total_s": 10.0 + 1.1 * i, "num_contacts": i % 4,
         "path_length": 1.0 + i, "expansions": 100 * i,
         "failure": "" if i % 3 != 0 else "max_iters", "scene_seed": 1000 + i, "scene_index": i,
@@ -173,6 +183,9 @@ def test_one_variant_per_store(tmp_path):
     ({"num_contacts": -1}, "num_contacts"),
     ({"success": 1}, "success"),
     ({"plan_s": "fast"}, "plan_s"),
+    ({"plan_wall_s": -0.5}, "plan_wall_s"),
+    ({"plan_wall_s": float("inf")}, "plan_wall_s"),
+    ({"plan_wall_s": None}, "plan_wall_s"),
     ({"exec_s": float("nan")}, "exec_s"),
     ({"total_s": -1.0}, "total_s"),
     ({"expansions": True}, "expansions"),
@@ -189,11 +202,23 @@ def test_schema_violations_name_the_column(tmp_path, changes, column):
     assert store.read().num_rows == 0  # nothing of the bad batch was written
 
 
+def test_failure_kinds():
+    assert FAILURES == ("max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
+    rows = [trial(0, failure="plan_capacity"), trial(3, failure="plan_timeout")]
+    assert validate_rows(rows).column("failure").to_pylist() == ["plan_capacity", "plan_timeout"]
+
+
+def test_plan_wall_s_follows_plan_s():
+    assert SCHEMA.names[2:4] == ["plan_s", "plan_wall_s"]
+    assert SCHEMA.field("plan_wall_s").type == pa.float64()
+
+
 def test_missing_column_and_repeated_index(tmp_path):
-    row = trial(0)
-    del row["pred_s"]
-    with pytest.raises(ValueError, match="missing column 'pred_s'"):
-        validate_rows([row])
+    for column in ("pred_s", "plan_wall_s"):  # new rows need the added columns too
+        row = trial(0)
+        del row[column]
+        with pytest.raises(ValueError, match=f"missing column '{column}'"):
+            validate_rows([row])
     with pytest.raises(ValueError, match="'scene_index' repeats 4"):
         validate_rows([trial(4), trial(4)])
 
@@ -219,3 +244,53 @@ def test_meta_guards_resume_with_changed_settings(tmp_path):
     with pytest.raises(ValueError, match=r"planner\.eps: 2\.0 -> 3\.0"):
         TrialStore(tmp_path, meta=changed)
     assert TrialStore(tmp_path).done_indices() == {0}  # without meta: no check
+
+
+OLD_SCHEMA = pa.schema([f for f in SCHEMA if f.name != "plan_wall_s"])
+"""The trial table before plan_wall_s (the committed results/tables were written with it)."""
+
+
+def old_rows(indices):
+    rows = [trial(i) for i in indices]
+    for r in rows:
+        del r["plan_wall_s"]
+    return pa.Table.from_pylist(rows, schema=OLD_SCHEMA)
+
+
+def test_file_without_an_added_column_reads_it_as_null(tmp_path):
+    assert ADDED_COLUMNS == ("plan_wall_s",)
+    pq.write_table(old_rows([1, 0]), tmp_path / TRIALS_FILE)
+    table = TrialStore(tmp_path).read()
+    assert table.schema == SCHEMA
+    assert indices(table) == [0, 1]
+    assert table.column("plan_wall_s").to_pylist() == [None, None]
+    assert np.isnan(table.column("plan_wall_s").to_numpy()).all()
+    # every other column as written: scene 1 has plan_s 0.1 and exec_s 11.0
+    assert table.column("plan_s").to_pylist() == [0.0, 0.1]
+    assert table.column("exec_s").to_pylist() == [10.0, 11.0]
+    assert table.column("failure").to_pylist() == ["max_iters", ""]
+
+
+def test_old_parts_then_new_batches(tmp_path):
+    parts = tmp_path / PARTS_DIR
+    parts.mkdir()
+    pq.write_table(old_rows([0, 1]), parts / "part-000000-000001-00000000.parquet")
+    store = TrialStore(tmp_path)
+    assert store.done_indices() == {0, 1}
+    store.append([trial(2), trial(3)])
+    table = store.read()
+    assert indices(table) == [0, 1, 2, 3]
+    assert table.column("plan_wall_s").to_pylist() == [None, None, 0.5, 0.75]
+    consolidated = pq.read_table(tmp_path / TRIALS_FILE)
+    assert consolidated.schema == SCHEMA
+    assert consolidated.column("plan_wall_s").to_pylist() == [None, None, 0.5, 0.75]
+
+
+@pytest.mark.parametrize("in_parts", [False, True])
+def test_file_without_another_column_is_an_error(tmp_path, in_parts):
+    part = tmp_path / PARTS_DIR / "part-000000-000000-00000000.parquet"
+    path = part if in_parts else tmp_path / TRIALS_FILE
+    path.parent.mkdir(exist_ok=True)
+    pq.write_table(old_rows([0]).drop_columns(["exec_s"]), path)
+    with pytest.raises(ValueError, match=f"{path.name}: missing column 'exec_s'"):
+        TrialStore(tmp_path).read()

@@ -2,54 +2,64 @@
 
 import shutil
 
+import pyarrow.parquet as pq
 import pytest
 
 from experiments import tables
-from experiments.store import TrialStore
+from experiments.store import TRIALS_FILE, TrialStore, validate_rows
 
-# Per-trial (success, num_iters, plan_s, exec_s, pred_s, total_s) of three variants.
+# Per-trial (failure, num_iters, plan_s, plan_wall_s, exec_s, pred_s, total_s) of three
+# variants; failure '' is a success.
 TRIALS = {
     ("chs", "none", "pipes"): [
-        (True, 3, 0.5, 100.0, 0.0, 100.5),
-        (True, 5, 1.5, 200.0, 0.0, 201.5),
-        (False, 20, 4.0, 400.0, 0.0, 404.0),
-        (True, 4, 2.0, 300.0, 0.0, 302.0),
+        ("", 3, 0.5, 1.0, 100.0, 0.0, 100.5),
+        ("", 5, 1.5, 3.0, 200.0, 0.0, 201.5),
+        ("max_iters", 20, 4.0, 8.0, 400.0, 0.0, 404.0),
+        ("", 4, 2.0, 4.0, 300.0, 0.0, 302.0),
     ],
     ("cmax", "cnn", "shelf"): [
-        (False, 20, 10.0, 300.0, 2.0, 312.0),
-        (True, 6, 2.0, 100.0, 1.0, 103.0),
+        ("plan_capacity", 20, 10.0, 20.0, 300.0, 2.0, 312.0),
+        ("", 6, 2.0, 5.0, 100.0, 1.0, 103.0),
     ],
     ("wunknown", "none", "pipes"): [
-        (True, 2, 0.25, 50.0, 0.0, 50.25),
+        ("", 2, 0.25, 0.5, 50.0, 0.0, 50.25),
     ],
 }
-# Means computed by hand from TRIALS (failures included in every column):
+# Means computed by hand from TRIALS (failures included in every column); "plan_wall" is the
+# mean of plan_wall_s:
 EXPECTED = {
     ("chs", "none", "pipes"):
-        {"n": 4, "succ": 0.75, "iters": 8.0, "plan": 2.0, "exec": 250.0, "pred": 0.0,
-         "total": 252.0},
+        {"n": 4, "succ": 0.75, "iters": 8.0, "plan": 2.0, "plan_wall": 4.0, "exec": 250.0,
+         "pred": 0.0, "total": 252.0},
     ("cmax", "cnn", "shelf"):
-        {"n": 2, "succ": 0.5, "iters": 13.0, "plan": 6.0, "exec": 200.0, "pred": 1.5,
-         "total": 207.5},
+        {"n": 2, "succ": 0.5, "iters": 13.0, "plan": 6.0, "plan_wall": 12.5, "exec": 200.0,
+         "pred": 1.5, "total": 207.5},
     ("wunknown", "none", "pipes"):
-        {"n": 1, "succ": 1.0, "iters": 2.0, "plan": 0.25, "exec": 50.0, "pred": 0.0,
-         "total": 50.25},
+        {"n": 1, "succ": 1.0, "iters": 2.0, "plan": 0.25, "plan_wall": 0.5, "exec": 50.0,
+         "pred": 0.0, "total": 50.25},
 }
 
 
 def rows_of(variant, backend="geometric", seed_offset=0):
     planner, predictor, domain = variant
     out = []
-    for i, (succ, iters, plan, exe, pred, total) in enumerate(TRIALS[variant]):
+    for i, (failure, iters, plan, plan_wall, exe, pred, total) in enumerate(TRIALS[variant]):
         out.append({
-            "success": succ, "num_iters": iters, "plan_s": plan, "exec_s": exe,
-            "pred_s": pred, "total_s": total, "num_contacts": iters - 1, "path_length": 1.0,
-            "expansions": 1000, "failure": "" if succ else "max_iters",
+            "success": failure == "", "num_iters": iters, "plan_s": plan,
+            "plan_wall_s": plan_wall, "exec_s": exe, "pred_s": pred, "total_s": total,
+            "num_contacts": iters - 1, "path_length": 1.0, "expansions": 1000,
+            "failure": failure,
             "scene_seed": seed_offset + i, "scene_index": i, "domain": domain,
             "planner": planner, "predictor": predictor, "backend": backend,
             "batch_wall_s": 1.0, "n_devices": 1,
         })
     return out
+
+
+def write_old_table(job, rows):
+    """A job directory as written before plan_wall_s existed: trials.parquet without it."""
+    job.mkdir(parents=True)
+    pq.write_table(validate_rows(rows).drop_columns(["plan_wall_s"]), job / TRIALS_FILE)
 
 
 @pytest.fixture
@@ -78,6 +88,15 @@ def test_summarize_matches_hand_computed_means(sweep):
             assert getattr(got, metric) == pytest.approx(want[metric]), (key, metric)
 
 
+def test_summarize_plan_wall_s(sweep):
+    cells = tables.summarize(tables.load_trials([sweep]), plan_column="plan_wall_s")
+    for key, want in EXPECTED.items():
+        assert cells[key].plan == pytest.approx(want["plan_wall"]), key
+        assert cells[key].total == pytest.approx(want["total"]), key  # total_s unchanged
+    with pytest.raises(ValueError, match="plan_column"):
+        tables.summarize(tables.load_trials([sweep]), plan_column="exec_s")
+
+
 def test_labels_follow_the_paper():
     assert [tables.label(*r) for r in tables.ROWS] == [
         "CHS", "CHS + CNN", "CHS + Diffusion", "CMAX", "CMAX + CNN", "CMAX + Diffusion",
@@ -101,6 +120,21 @@ def test_markdown_layout(sweep):
     ]
     assert "all n trials" in md and "failed trials are included" in md
     assert "divided equally among the scenes still active" in md
+    assert md.endswith("\n\n*Note:* Plan (s) shows plan_s: the wall time of each batched plan "
+                       "call divided among the scenes active in it. The per-trial latency (the "
+                       "summed wall time of the plan calls a trial took part in) is "
+                       "plan_wall_s.\n")
+
+
+def test_markdown_plan_wall_s(sweep):
+    cells = tables.summarize(tables.load_trials([sweep]), plan_column="plan_wall_s")
+    md = tables.render_markdown(cells, plan_column="plan_wall_s")
+    body = [line for line in md.splitlines() if line.startswith("|")][2:]
+    assert body[0] == ("| CHS | 0.75 | 8.00 | 4.00 | 250.00 | 0.00 | 252.00 | 4 "
+                       "| – | – | – | – | – | – | 0 |")
+    assert body[1].endswith("| 0.50 | 13.00 | 12.50 | 200.00 | 1.50 | 207.50 | 2 |")
+    note = md.splitlines()[-1]
+    assert note.startswith("*Note:* Plan (s) shows plan_wall_s: per trial, the summed wall time")
 
 
 def test_paper_values_beside_ours(sweep):
@@ -126,6 +160,9 @@ def test_latex_booktabs(sweep):
     assert rows[2].startswith(r"$\hat{W}_{\text{unknown}}$ (no pred) & 1.00")
     # a rule between planner families, as in the paper
     assert tex.count(r"\midrule") == 1 + 2
+    assert (r"\end{tabular}" + "\n" + r"\par\smallskip{\footnotesize Note: Plan (s) shows "
+            r"plan\_s: ") in tex
+    assert r"is plan\_wall\_s.}" + "\n" + r"\end{table*}" in tex
 
 
 def test_cli_writes_markdown_latex_png(sweep, tmp_path, capsys):
@@ -136,6 +173,40 @@ def test_cli_writes_markdown_latex_png(sweep, tmp_path, capsys):
     png = (out.parent / "table1.png").read_bytes()
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 10_000
     assert "| CHS | 0.75 (0.83)" in capsys.readouterr().out
+
+    assert tables.main([str(sweep), "--out", str(out), "--plan-column", "plan_wall_s"]) == 0
+    md = (out.parent / "table1.md").read_text(encoding="utf-8")
+    assert "| CHS | 0.75 | 8.00 | 4.00 | 250.00 |" in md
+    assert "Plan (s) shows plan_wall_s" in md
+    tex = (out.parent / "table1.tex").read_text(encoding="utf-8")
+    assert r"Plan (s) shows plan\_wall\_s" in tex
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        tables.main([str(sweep), "--plan-column", "exec_s"])
+    assert "invalid choice" in capsys.readouterr().err
+
+
+def test_tables_without_plan_wall_s(tmp_path, capsys):
+    """Trial tables written before plan_wall_s: plan_s renders, plan_wall_s is refused."""
+    old = tmp_path / "old"
+    write_old_table(old / "pipes-chs", rows_of(("chs", "none", "pipes")))
+    table = tables.load_trials([old])
+    assert table.column("plan_wall_s").null_count == 4
+    cells = tables.summarize(table)
+    assert cells[("chs", "none", "pipes")].plan == pytest.approx(2.0)
+    out = tmp_path / "t"
+    assert tables.main([str(old), "--out", str(out), "--paper"]) == 0
+    assert "| CHS | 0.75 (0.83) | 8.00 (11.15) | 2.00 (0.48) |" in capsys.readouterr().out
+    assert tables.main([str(old), "--out", str(out), "--plan-column", "plan_wall_s"]) == 1
+    assert "no trial has plan_wall_s" in capsys.readouterr().err
+
+    # Pooled with newer tables, a cell of old trials has no plan_wall_s mean.
+    new = tmp_path / "new"
+    TrialStore(new).append(rows_of(("cmax", "cnn", "shelf")))
+    cells = tables.summarize(tables.load_trials([old, new]), plan_column="plan_wall_s")
+    assert cells[("cmax", "cnn", "shelf")].plan == pytest.approx(12.5)
+    md = tables.render_markdown(cells, plan_column="plan_wall_s")
+    assert "| CHS | 0.75 | 8.00 | – | 250.00 |" in md
 
 
 def test_cli_default_output_is_beside_the_trials(sweep, monkeypatch, tmp_path):

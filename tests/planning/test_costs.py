@@ -184,12 +184,18 @@ def test_wunknown_can_prune_a_free_edge_from_a_noisy_contact():
     z = jnp.zeros((64, 6), jnp.int32)
     c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert np.isinf(c[0])
-    chs_fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0)))
-    c_chs = np.asarray(chs_fn(data.replace(kappa_idx=jnp.zeros((0, 8, 3), jnp.int32),
-                                           kappa_valid=jnp.zeros((0, 8), bool),
-                                           kappa_exact=jnp.zeros((0,), bool)),
-                              jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
-    assert np.isfinite(c_chs[0]) and c_chs[0] > np.linalg.norm(q1[0] - q0[0])  # biased, not pruned
+    no_sets = data.replace(kappa_idx=jnp.zeros((0, 8, 3), jnp.int32),
+                           kappa_valid=jnp.zeros((0, 8), bool), kappa_exact=jnp.zeros((0,), bool))
+    c_dist = np.linalg.norm(q1[0] - q0[0])
+    # With a (learned) predictor, CHS reads the map: biased, not pruned ...
+    chs_fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0),
+                                          with_predictor=True))
+    c_chs = np.asarray(chs_fn(no_sets, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+    assert np.isfinite(c_chs[0]) and c_chs[0] > c_dist
+    # ... and vanilla CHS ignores it (paper, Results): beta applies only with a predictor.
+    vanilla = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0)))
+    c_van = np.asarray(vanilla(no_sets, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
+    assert c_van[0] == pytest.approx(c_dist, rel=1e-6)
 
 
 def test_known_occupancy_and_invalidated_edges_are_infinite():
@@ -209,7 +215,9 @@ def test_known_occupancy_and_invalidated_edges_are_infinite():
 
 
 def test_bad_cost_config_is_a_clear_error():
-    with pytest.raises(ValueError, match="unknown planner"):
+    with pytest.raises(ValueError, match="planner='rrt': must be one of chs, cmax, wunknown"):
         costs.CostConfig(planner="rrt")
-    with pytest.raises(ValueError, match="alpha"):
+    with pytest.raises(ValueError, match="alpha=-1: must be finite and >= 0"):
         costs.CostConfig(alpha=-1)
+    with pytest.raises(ValueError, match="occupied_threshold=0.75: must be one of"):
+        costs.CostConfig(occupied_threshold=0.75)

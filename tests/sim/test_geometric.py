@@ -1,4 +1,5 @@
-"""The geometric executor against hand-built scenes and a brute-force numpy collision check."""
+"""The geometric backend and the oracle localizer against hand-built scenes and a brute-force
+numpy collision check."""
 
 import jax
 import jax.numpy as jnp
@@ -6,8 +7,9 @@ import numpy as np
 import pytest
 
 import blindjax.robot as R
+from blindjax import contact, sim
 from blindjax import world as W
-from blindjax.sim.geometric import ExecutionConfig, make_executor, trapezoid_time
+from blindjax.sim.geometric import GeometricWorld, trapezoid_time
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (48, 64, 48))
@@ -43,11 +45,20 @@ def pipe_scene():
     return path, occ
 
 
+BACKEND = sim.make_backend("geometric", GRID, ROBOT)
+
+
+def execute(path, dist, key=0):
+    """One scene through the batched backend (B = 1), the record unbatched."""
+    ex = BACKEND(jnp.asarray(path)[None], jnp.array([len(path)], jnp.int32),
+                 GeometricWorld(true_dist=dist[None]), jax.random.key(key)[None])
+    return jax.tree.map(lambda x: x[0], ex)
+
+
 def test_contact_on_the_wrist_at_the_pipe_then_retract(pipe_scene):
     path, occ = pipe_scene
-    execute = jax.jit(make_executor(GRID, ROBOT, ExecutionConfig(contact_noise_m=0.0)))
     dist = W.distance_field(GRID, jnp.asarray(occ))
-    ex = execute(jnp.asarray(path), jnp.int32(len(path)), dist, jax.random.key(0))
+    ex = execute(path, dist)
     assert bool(ex.contact) and not bool(ex.reached)
     e = int(ex.failed_edge)
     # brute force: edges before e are free at all their samples, edge e is not
@@ -58,30 +69,78 @@ def test_contact_on_the_wrist_at_the_pipe_then_retract(pipe_scene):
     np.testing.assert_allclose(np.asarray(ex.q_end), path[e], atol=1e-6)  # retracted
     assert int(ex.n_done) == e
     # the flange/wrist leads the motion: contact on a wrist link, within 4 cm of the pipe surface
-    assert int(ex.contact_link) >= 4
-    p = np.asarray(ex.contact_point)
+    assert int(ex.truth.contact_link) >= 4 and int(ex.truth.first_link) >= 4
+    p = np.asarray(ex.truth.contact_point)
     gap = np.hypot(p[0] - 0.7, p[2] + 0.1) - 0.02
     assert gap < 0.04
     # the certified-free voxels hold no obstacle
     assert not np.any(np.asarray(ex.free) & occ)
     assert np.asarray(ex.free).sum() > 100
+    # the geometric backend has no joint signals
+    assert ex.signals.tau.shape == (0, 6)
+
+
+def test_certified_free_is_the_brute_force_stamp_of_the_last_two_samples(pipe_scene):
+    """world.certified_free against a numpy stamp of every voxel centre: the voxels within
+    r + |c - g| + voxel/4 of the nearest voxel centre g of each sphere of the last two samples
+    (t = 3/4, 1) of each completed edge. The path runs at y = 0, a voxel face of this grid,
+    so g is computed in float32 as the rule's implementation does (float64 puts a centre at
+    y = -2e-9 into the other voxel)."""
+    path, _ = pipe_scene
+    got = np.asarray(W.certified_free(GRID, ROBOT, jnp.asarray(path), 3, n_samples=4))
+    vs, origin = GRID.voxel_size, np.asarray(GRID.origin, np.float64)
+    centres = np.asarray(GRID.centers(), np.float64).reshape(-1, 3)
+    want = np.zeros(len(centres), bool)
+    for e in range(3):
+        for t in (0.75, 1.0):
+            sph32 = np.asarray(R.link_spheres(ROBOT, (1 - t) * path[e] + t * path[e + 1]))
+            idx = np.floor((sph32[:, :3] - origin.astype(np.float32)) / np.float32(vs))
+            sph = sph32.astype(np.float64)
+            g = origin + (idx + 0.5) * vs
+            reach = sph[:, 3] + np.linalg.norm(sph[:, :3] - g, axis=-1) + vs / 4
+            d = np.linalg.norm(centres[:, None] - g[None], axis=-1)
+            want |= np.any(d <= reach + 1e-6, axis=-1)
+    np.testing.assert_array_equal(got, want.reshape(GRID.shape))
 
 
 def test_free_path_reaches_and_noise_moves_the_estimate(pipe_scene):
     path, occ = pipe_scene
-    execute = jax.jit(make_executor(GRID, ROBOT, ExecutionConfig()))
     empty = W.distance_field(GRID, jnp.zeros(GRID.shape, bool))
-    ex = execute(jnp.asarray(path), jnp.int32(len(path)), empty, jax.random.key(0))
+    ex = execute(path, empty)
     assert bool(ex.reached) and int(ex.n_done) == len(path) - 1
     np.testing.assert_allclose(np.asarray(ex.q_end), path[-1], atol=1e-6)
     length = np.linalg.norm(np.diff(path, axis=0), axis=1).sum()
     np.testing.assert_allclose(float(ex.path_length), length, rtol=1e-5)
     np.testing.assert_allclose(float(ex.exec_s), float(trapezoid_time(length, 0.3, 1.0)), rtol=1e-5)
     dist = W.distance_field(GRID, jnp.asarray(occ))
-    ests = [np.asarray(execute(jnp.asarray(path), jnp.int32(len(path)), dist,
-                               jax.random.key(k)).estimate_point) for k in range(8)]
-    spread = np.std(np.array(ests), axis=0)
+    ex = execute(path, dist)
+    oracle = contact.make_localizer("oracle", GRID, ROBOT)
+    batch = jax.tree.map(lambda x: jnp.stack([x] * 8), ex)
+    est = oracle(batch, jnp.zeros((8,) + GRID.shape, bool), jax.random.split(jax.random.key(0), 8))
+    ests = np.asarray(est.point)
+    spread = np.std(ests, axis=0)
     assert 0.003 < spread.max() < 0.08  # 3 cm noise, projected back onto the surface
+    # each estimate is a surface sample of the robot at q_col, its link and normal with it
+    pts, normals = (np.asarray(a) for a in R.surface_points(ROBOT, ex.q_col))
+    for p, link, n in zip(ests, np.asarray(est.link), np.asarray(est.normal)):
+        i = np.argmin(np.linalg.norm(pts - p, axis=1))
+        assert np.linalg.norm(pts[i] - p) < 1e-6
+        assert link == int(ROBOT.surface_link[i]) and np.allclose(n, normals[i], atol=1e-6)
+    assert np.all(np.asarray(est.valid)) and np.all(np.asarray(est.first_link) == ex.truth.first_link)
+    # without noise the oracle returns the true point
+    exact = contact.make_localizer("oracle", GRID, ROBOT, contact.OracleConfig(noise_m=0.0))
+    e0 = exact(batch, jnp.zeros((8,) + GRID.shape, bool), jax.random.split(jax.random.key(0), 8))
+    np.testing.assert_allclose(np.asarray(e0.point[0]), np.asarray(ex.truth.contact_point),
+                               atol=1e-6)
+
+
+def test_unknown_stage_names_are_clear_errors():
+    with pytest.raises(ValueError, match="unknown backend 'mujoco'; registered: geometric"):
+        sim.make_backend("mujoco", GRID, ROBOT)
+    with pytest.raises(ValueError, match="unknown contact localizer 'cpf'; registered: oracle"):
+        contact.make_localizer("cpf", GRID, ROBOT)
+    with pytest.raises(ValueError, match="joint_speed=-1.0: must be > 0"):
+        sim.GeometricConfig(joint_speed=-1.0)
 
 
 def test_trapezoid_matches_closed_form():

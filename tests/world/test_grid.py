@@ -76,3 +76,59 @@ def test_check_grid_names_both():
         check_grid(g, _grid(shape=(5, 7, 4)), "other")
     with pytest.raises(ValueError, match="origin"):
         check_grid(g, _grid(origin=(0, 0, 0)), "other")
+
+
+def test_direct_constructor_converts_a_tuple_origin():
+    g = VoxelGrid(origin=(0.1, -0.3, 0.05), voxel_size=0.02, shape=(5, 7, 3))
+    assert isinstance(g.origin, jax.Array) and g.origin.dtype == jnp.float32
+    assert g.origin.shape == (3,) and g.shape == (5, 7, 3) and g.voxel_size == 0.02
+    c = np.asarray(g.centers())
+    np.testing.assert_allclose(c, np.asarray(_grid().centers()), atol=0)
+    # voxel (2, 6, 1): origin + (idx + 0.5) * 0.02
+    np.testing.assert_allclose(c[2, 6, 1], [0.1 + 0.05, -0.3 + 0.13, 0.05 + 0.03], atol=1e-6)
+    lists = VoxelGrid([0, 0, 0], 0.5, [2, 1, 1])
+    assert lists.shape == (2, 1, 1)
+    np.testing.assert_allclose(np.asarray(lists.centers()).reshape(-1, 3),
+                               [[0.25, 0.25, 0.25], [0.75, 0.25, 0.25]])
+    np.testing.assert_array_equal(
+        VoxelGrid(np.array([1.0, 2.0, 3.0]), 0.1, (1, 1, 1)).origin, [1.0, 2.0, 3.0])
+
+
+def test_direct_grid_through_jit_and_tree_map():
+    g = VoxelGrid(origin=(0.1, -0.3, 0.05), voxel_size=0.02, shape=(5, 7, 3))
+    want = np.asarray(_grid().centers())
+    np.testing.assert_allclose(np.asarray(jax.jit(lambda gr: gr.centers())(g)), want, atol=0)
+    shifted = jax.tree.map(lambda o: o + 1.0, g)
+    assert isinstance(shifted, VoxelGrid) and shifted.shape == g.shape
+    np.testing.assert_allclose(np.asarray(shifted.origin), [1.1, 0.7, 1.05], atol=1e-6)
+    back = jax.jit(lambda gr: gr)(g)  # a grid out of jit
+    np.testing.assert_array_equal(np.asarray(back.origin), np.asarray(g.origin))
+    # placeholders JAX puts in the origin slot are left alone
+    assert jax.tree.map(lambda _: None, g).origin is None
+    assert jax.tree.map(lambda _: 0, g).origin == 0
+    sentinel = object()
+    assert jax.tree_util.tree_unflatten(jax.tree.structure(g), [sentinel]).origin is sentinel
+    shapes = jax.eval_shape(lambda gr: gr, g)
+    assert shapes.origin.shape == (3,) and shapes.shape == g.shape
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    ({"origin": (0.0, 0.0)}, "origin"),
+    ({"origin": (0.0, 0.0, 0.0, 0.0)}, "origin"),
+    ({"origin": [[0.0, 0.0, 0.0]]}, "origin"),
+    ({"origin": (0.0, np.inf, 0.0)}, "origin"),
+    ({"origin": (np.nan, 0.0, 0.0)}, "origin"),
+    ({"origin": ("a", 0.0, 0.0)}, "origin"),
+    ({"voxel_size": 0.0}, "voxel_size"),
+    ({"voxel_size": -0.02}, "voxel_size"),
+    ({"voxel_size": float("nan")}, "voxel_size"),
+    ({"voxel_size": "big"}, "voxel_size"),
+    ({"shape": (2, 2)}, "shape"),
+    ({"shape": (2, 0, 2)}, "shape"),
+    ({"shape": (2, 2.5, 2)}, "shape"),
+    ({"shape": 8}, "shape"),
+])
+def test_direct_constructor_validates(kwargs, field):
+    args = {"origin": (0.0, 0.0, 0.0), "voxel_size": 0.02, "shape": (2, 2, 2), **kwargs}
+    with pytest.raises(ValueError, match=field):
+        VoxelGrid(**args)

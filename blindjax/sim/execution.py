@@ -1,0 +1,103 @@
+"""The execution record every backend returns, and the executor protocol.
+
+Who produces and who reads what (the loop composes them; `docs/design.md` has the diagram)::
+
+    Executor(paths, n_vertices, world, keys) -> Execution        backend: geometric, mjx, rtde
+    Localizer(execution, known_free, keys)   -> ContactEstimate  blindjax.contact
+    Predictor(partial_maps, keys)            -> estimates        blindjax.occupancy
+
+`Execution` holds only what a robot can observe. What the simulation knows and a real arm does
+not (the true contact point, its link, the first colliding link) sits in `Execution.truth`,
+which only evaluation and the paper's oracle localizer read.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass(frozen=True)
+class ExecutionTruth:
+    """Ground truth of one execution (simulators only; a real arm leaves it at its defaults).
+
+    contact_point: (3,) true contact point on the robot's surface. contact_link: int32 link of
+    that point. first_link: int32 most proximal link in true contact (99 without contact).
+    """
+
+    contact_point: jax.Array
+    contact_link: jax.Array
+    first_link: jax.Array
+
+
+@struct.dataclass(frozen=True)
+class JointSignals:
+    """The joint-signal window that ended at the stop (W samples; W = 0 where a backend has
+    no signals, as the geometric one).
+
+    t: (W,) seconds. q, qd: (W, 6) joint positions and velocities. tau: (W, 6) the torque-like
+    signal the observer reads. residual: (W, 6) the momentum observer's residual.
+    """
+
+    t: jax.Array
+    q: jax.Array
+    qd: jax.Array
+    tau: jax.Array
+    residual: jax.Array
+
+    @classmethod
+    def empty(cls, dof: int = 6) -> JointSignals:
+        z = jnp.zeros((0, dof), jnp.float32)
+        return cls(t=jnp.zeros((0,), jnp.float32), q=z, qd=z, tau=z, residual=z)
+
+
+@struct.dataclass(frozen=True)
+class Execution:
+    """Outcome of executing one path (a batch adds a leading axis B to every array).
+
+    reached: bool, the whole path ran. contact: bool, a contact stopped it.
+    n_done: int32 edges completed. failed_edge: int32 index of the stopped edge (-1: none).
+    q_col: (D,) where the robot was when the contact was detected.
+    q_end: (D,) where it stands afterwards (the stopped edge's start after retracting).
+    exec_s: execution time (simulated or measured). path_length: joint-space length moved
+      (out and back). free: (X, Y, Z) bool voxels certified free by the completed edges
+      (`blindjax.world.certified_free`). signals: `JointSignals` before the stop.
+    truth: `ExecutionTruth`, for evaluation only.
+    """
+
+    reached: jax.Array
+    contact: jax.Array
+    n_done: jax.Array
+    failed_edge: jax.Array
+    q_col: jax.Array
+    q_end: jax.Array
+    exec_s: jax.Array
+    path_length: jax.Array
+    free: jax.Array
+    signals: JointSignals
+    truth: ExecutionTruth
+
+
+class Executor(Protocol):
+    """A backend's execution operator M(q, π), batched: B leading on every input and output.
+
+    Each backend applies its own jit/vmap (a simulator vmaps over scenes; a real arm runs one
+    scene at a time). `world` is the backend's own view of the scenes (`world_of`), kept apart
+    from what the planner knows.
+    """
+
+    name: str
+
+    def world_of(self, scenes) -> Any:
+        """What this backend needs about a batch of `blindjax.world.scenes.Scenes`."""
+
+    def __call__(self, paths: jax.Array, n_vertices: jax.Array, world: Any,
+                 keys: jax.Array) -> Execution:
+        """paths (B, L, D) configurations, n_vertices (B,) int32 valid vertices of each path,
+        keys (B,) PRNG keys -> Execution with B leading."""
+
+
+__all__ = ["Execution", "ExecutionTruth", "JointSignals", "Executor"]

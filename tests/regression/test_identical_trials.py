@@ -1,0 +1,38 @@
+"""The pluggable stages change no result: trials recorded before them come out again.
+
+The JSON files hold the trials of 8 scenes per domain (pipes, shelf) for CHS and Ŵ_unknown,
+recorded by `python -m tests.regression.record_trials` at commit 77dde02, before the execution
+record, the localize stage, the predictor protocol and the derived settings existed (the
+geometric backend then also made the contact estimate). The settings there let no wall clock
+bind, so every column but the times is a function of the code. Here the first 4 scenes of each
+case are rerun through today's runner (`backend=geometric contact=oracle predictor=none`): a
+scene's trial does not depend on the batch it runs in. A full node table was labelled
+`plan_timeout` at 77dde02 and is `plan_capacity` now; with a 600 s limit no plan timed out.
+"""
+
+import json
+
+import pytest
+
+from tests.regression.record_trials import CASES, compute, path
+
+N_SCENES = 4
+
+
+def _recorded(domain, planner):
+    rows = json.loads(path(domain, planner).read_text())[:N_SCENES]
+    for r in rows:
+        if r["failure"] == "plan_timeout":
+            r["failure"] = "plan_capacity"
+    return rows
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("domain, planner", CASES)
+def test_trials_are_identical_to_those_recorded_before_the_stages_were_pluggable(domain, planner):
+    want = _recorded(domain, planner)
+    got = compute(domain, planner, N_SCENES)
+    assert [r["scene_index"] for r in got] == list(range(N_SCENES))
+    for g, w in zip(got, want):
+        assert g.pop("path_length") == pytest.approx(w.pop("path_length"), rel=1e-6)
+        assert g == w

@@ -433,6 +433,9 @@ class Loop:
         failure[bad_snap] = "error"
         active &= ~bad_snap
 
+        # Compile the predict stage outside the clock (as search.plan does for the search): a
+        # pure call on the initial belief, whose result is dropped.
+        jax.block_until_ready(self.predict(belief, unknown, keys).estimate)
         for it in range(cfg.max_iters):
             if not active.any():
                 break

@@ -34,9 +34,12 @@ from blindjax.planning.lattice import Lattice
 from blindjax.sim import Execution, Executor
 from blindjax.world import VoxelGrid, distance_field, lever_arms
 
-FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
+FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
+NO_CLOCK_S = 1e9  # "no wall-clock limit" for search.plan, which needs a finite one
 _FAILURE_OF_STATUS = ((search.NO_PATH, "no_path"), (search.TIMEOUT, "plan_timeout"),
-                      (search.CAPACITY, "plan_capacity"))
+                      (search.CAPACITY, "plan_capacity"), (search.BUDGET, "plan_budget"))
+CONTACT_MARKS = ("estimate", "snapped")
+FIRST_LINK_SOURCES = ("true", "estimate", "base")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -54,6 +57,18 @@ class LoopConfig:
     path_max: longest path (vertices) a plan returns.
     n_kappa: CHS hypothesis slots per scene (one per contact); kappa_capacity: voxels per set.
     resolution: (6,) lattice step per joint (rad); None = `default_resolution(robot, grid)`.
+    plan_max_expansions: a deterministic budget of expanded nodes per plan call and scene
+      (failure `plan_budget` when spent); with it the wall clock no longer limits a plan, so
+      two runs of a job give identical trials on any machine. None = the timeout alone.
+    compact_to: once at most this many scenes of a batched plan still run they continue in a
+      batch of this size (`search.plan`); 0 = off. Every row of a table should use the same.
+    contact_mark: how Ŵ's partial map marks a contact. `estimate` (the paper): the voxels
+      within contact_mark_radius_m of the estimated point (radius 0: the voxel holding it);
+      `snapped` (our extension): of the robot's voxels at q_col that are unknown and not
+      known free, the one nearest the estimate (`contact_voxel`).
+    first_link: where CHS takes the first colliding link of a hypothesis set from: `true`
+      (the simulation's truth, as the paper's simulation), `estimate` (the link of the contact
+      estimate, as on a real arm) or `base` (link 1: the whole arm).
     cost: the planner variant's cost model (`planner:` in conf/).
     """
 
@@ -66,6 +81,11 @@ class LoopConfig:
     n_kappa: int = 20
     kappa_capacity: int = 128
     resolution: tuple[float, ...] | None = None
+    plan_max_expansions: int | None = None
+    compact_to: int = 8
+    contact_mark: str = "estimate"
+    contact_mark_radius_m: float = 0.0
+    first_link: str = "true"
     cost: costs.CostConfig = costs.CostConfig()
 
     def __post_init__(self):
@@ -88,6 +108,18 @@ class LoopConfig:
                 raise config_error("resolution", self.resolution,
                                    "6 positive radians (one per joint) or null (the default)")
             object.__setattr__(self, "resolution", res)
+        if self.plan_max_expansions is not None and not 1 <= self.plan_max_expansions < 2 ** 31 - 1:
+            raise config_error("plan_max_expansions", self.plan_max_expansions,
+                               "a positive int below 2^31 - 1, or null (no budget)")
+        if self.compact_to < 0:
+            raise config_error("compact_to", self.compact_to, ">= 0 (0 = off)")
+        if self.contact_mark not in CONTACT_MARKS:
+            raise config_error("contact_mark", self.contact_mark, f"one of {', '.join(CONTACT_MARKS)}")
+        if not (self.contact_mark_radius_m >= 0 and np.isfinite(self.contact_mark_radius_m)):
+            raise config_error("contact_mark_radius_m", self.contact_mark_radius_m, ">= 0")
+        if self.first_link not in FIRST_LINK_SOURCES:
+            raise config_error("first_link", self.first_link,
+                               f"one of {', '.join(FIRST_LINK_SOURCES)}")
 
 
 def default_resolution(robot: robot_lib.Robot, grid: VoxelGrid) -> np.ndarray:
@@ -189,6 +221,19 @@ def contact_voxel(grid: VoxelGrid, robot: robot_lib.Robot, q_col, estimate_point
     return idx, jnp.any(mask)
 
 
+def estimate_voxels(grid: VoxelGrid, point, radius_m: float) -> jax.Array:
+    """bool (X, Y, Z): the voxels a contact estimate marks (`contact_mark: estimate`, the
+    paper's): those whose centres lie within radius_m of the point, and always the voxel that
+    holds it (nothing when the point is outside the grid)."""
+    idx = grid.world_to_index(point)
+    flat = grid.flat_index(idx)
+    own = (jnp.arange(grid.size) == flat).reshape(grid.shape)
+    if radius_m <= 0:
+        return own
+    d2 = jnp.sum(jnp.square(grid.centers() - point), axis=-1)
+    return own | (d2 <= radius_m * radius_m)
+
+
 def scene_mesh(devices=None) -> Mesh:
     """A 1-D mesh (axis "scene") over `devices` (default: every local device)."""
     devices = list(jax.local_devices() if devices is None else devices)
@@ -236,7 +281,8 @@ class Loop:
         self.offset, self.shape = tuple(unknown_offset), tuple(unknown_shape)
         res = config.resolution or default_resolution(robot, grid)
         self.resolution = np.asarray(res, np.float64)
-        self.edge_cost = costs.make_edge_cost(grid, robot, config.cost, predictor.informative)
+        self.edge_cost = costs.make_edge_cost(grid, robot, config.cost, predictor.informative,
+                                              self.resolution)
         self.heuristic = costs.make_heuristic(self.resolution)
         self.uses_estimate = config.cost.uses_occupancy(predictor.informative)
         self._update = jax.jit(jax.vmap(self._update_one))
@@ -303,20 +349,24 @@ class Loop:
 
     def search(self, lattice: Lattice, data: costs.CostData, z_goal, *,
                timeout_s: float | None = None, max_steps: int = 1_000_000,
-               compact_to: int = 8, pop_batch: int | None = None) -> search.PlanResult:
+               compact_to: int | None = None, pop_batch: int | None = None) -> search.PlanResult:
         """The one planning entry: Weighted A* with this loop's edge cost, heuristic and
         settings (the loop, the runner's solvability filter and the benchmarks call it).
 
         data: packed cost data (`chs.pack_sets`). timeout_s: default the loop's
-        plan_timeout_s. max_steps: a deterministic budget of search steps per scene.
-        pop_batch: default the loop's.
+        plan_timeout_s, or no wall-clock limit under plan_max_expansions. max_steps: a
+        deterministic budget of search steps per scene. compact_to, pop_batch: default the
+        loop's.
         """
         cfg = self.config
+        if timeout_s is None:
+            timeout_s = cfg.plan_timeout_s if cfg.plan_max_expansions is None else NO_CLOCK_S
         return search.plan(
             lattice, self.edge_cost, data, z_goal, eps=cfg.eps, heuristic_fn=self.heuristic,
             pop_batch=cfg.pop_batch if pop_batch is None else pop_batch, capacity=cfg.capacity,
-            timeout_s=cfg.plan_timeout_s if timeout_s is None else timeout_s,
-            max_steps=max_steps, path_max=cfg.path_max, compact_to=compact_to)
+            timeout_s=timeout_s, max_steps=max_steps, path_max=cfg.path_max,
+            compact_to=cfg.compact_to if compact_to is None else compact_to,
+            max_expansions=cfg.plan_max_expansions)
 
     def plan(self, task: Task, belief: Belief, active: np.ndarray, **search_kw):
         """Plan from each scene's current vertex with what its belief holds."""
@@ -353,16 +403,21 @@ class Loop:
             lambda d: chs.add_invalid_edge(d, jnp.minimum(b.n_invalid, d.invalid_z.shape[0] - 1),
                                            z_abs, action),
             lambda d: d, data)
-        mask = chs.hypothesis_voxels(self.grid, self.robot, ex.q_col, est.first_link,
-                                     unknown & ~free)
+        first = {"true": est.first_link, "estimate": est.link,
+                 "base": jnp.int32(1)}[self.config.first_link]
+        mask = chs.hypothesis_voxels(self.grid, self.robot, ex.q_col, first, unknown & ~free)
         slot = jnp.minimum(b.n_kappa, data.kappa_idx.shape[0] - 1)
         data = jax.lax.cond(contact_now & chs_on,
                             lambda d: chs.add_hypothesis(d, slot, mask, key), lambda d: d, data)
         data = chs.subtract_free(data, free)
-        est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, est.point,
-                                           unknown & ~free)
-        mark = contact_now & has_voxel & est.valid
-        contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(mark)
+        mark = contact_now & est.valid
+        if self.config.contact_mark == "snapped":
+            est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, est.point,
+                                               unknown & ~free)
+            contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(mark & has_voxel)
+        else:
+            contact = b.contact | (mark & estimate_voxels(self.grid, est.point,
+                                                          self.config.contact_mark_radius_m))
         contact &= unknown
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
         return b.replace(
@@ -469,7 +524,7 @@ class Loop:
                 continue
             q_path, n_vert = self.paths(task, belief, result)
             ex, est = self._execute(q_path, n_vert, world, it_keys, belief.free)
-            m["exec_s"][found] += np.asarray(ex.exec_s)[found]
+            m["exec_s"][found] += np.asarray(ex.exec_s)[found] + self.executor.iteration_overhead_s
             m["path_length"][found] += np.asarray(ex.path_length)[found]
             contact = np.asarray(ex.contact) & found
             m["num_contacts"][contact] += 1

@@ -13,6 +13,8 @@
 # (results.tgz, jax_cache.tgz and loose copies of the bench JSON come back in $OUT).
 # BATCH (env, default 200) sets the sweep's batch_size: a job stores each finished batch, so a
 # smaller batch loses less to a deadline (and gives each batched plan more steps in 5 s).
+# A sweep stage may carry a tag and extra overrides, DOMAIN/PLANNER@TAG:KEY=V,KEY=V, e.g.
+# `pipes/cmax@d0.5:planner.cmax_delta=0.5`; it runs into results/device/sweep/DOMAIN-PLANNER-TAG.
 set -uo pipefail
 N=${1:-200}
 DEADLINE=${2:-540}
@@ -51,10 +53,14 @@ for st in $STAGES; do
             2>&1 | grep -E "edge_cost_ms|Error" ;;
     shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;
     */*)
-      d=${st%/*}; p=${st#*/}
+      d=${st%%/*}; rest=${st#*/}; p=${rest%%@*}; tag=""; extra=()
+      if [ "$rest" != "$p" ]; then
+        spec=${rest#*@}; tag=-${spec%%:*}
+        [ "$spec" = "${spec#*:}" ] || IFS=',' read -r -a extra <<< "${spec#*:}"
+      fi
       timeout "$(left)" python3 -m experiments.run experiment=table1 hydra.mode=RUN \
-        domain="$d" planner="$p" n_scenes="$N" batch_size="${BATCH:-200}" \
-        hydra.run.dir="$SWEEP/$d-$p" \
+        domain="$d" planner="$p" n_scenes="$N" batch_size="${BATCH:-200}" "${extra[@]}" \
+        hydra.run.dir="$SWEEP/$d-$p$tag" \
         hydra/job_logging=disabled 2>&1 | tr '\r' '\n' | grep -v "^\s*$" | tail -6
       rc=${PIPESTATUS[0]}
       [ "$rc" = 0 ] || { echo "$st failed (rc $rc): stopping the sweep"; ok=0; }

@@ -63,9 +63,10 @@ SCHEMA = pa.schema([
 ADDED_COLUMNS = ("plan_wall_s",)
 """Columns added after trial tables were first written: a file without them reads as null."""
 
-FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
+FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
 """Values of `failure` for a failed trial ('' for a success): `plan_timeout` is the planner's
-wall-clock limit, `plan_capacity` its node table filling up."""
+wall-clock limit, `plan_capacity` its node table filling up, `plan_budget` its deterministic
+expansion budget (`loop.plan_max_expansions`) spent."""
 
 VARIANT_COLUMNS = ("domain", "planner", "predictor", "backend")
 TRIALS_FILE = "trials.parquet"

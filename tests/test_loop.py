@@ -61,10 +61,12 @@ def task():
     return build_task()
 
 
-def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None):
-    cfg = LoopConfig(max_iters=max_iters, plan_timeout_s=120.0, eps=3.0, capacity=2 ** 15,
-                     cost=CostConfig(planner=planner))
-    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, executor=sim.make_backend("geometric", GRID, ROBOT),
+def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None, backend=None, **loop_kw):
+    loop_kw = {"plan_timeout_s": 120.0, "contact_mark": "snapped", **loop_kw}
+    cfg = LoopConfig(max_iters=max_iters, eps=3.0, capacity=2 ** 15,
+                     cost=CostConfig(planner=planner), **loop_kw)
+    executor = sim.make_backend("geometric", GRID, ROBOT, backend)
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, executor=executor,
                 localizer=contact.make_localizer("oracle", GRID, ROBOT), predictor=predictor,
                 mesh=mesh)
 
@@ -254,3 +256,53 @@ def test_a_bad_prediction_is_a_clear_error(task, out, message):
     loop = make_loop("chs", predictor=ConstantPredictor(out=out))
     with pytest.raises(ValueError, match="predictor 'constant' " + message):
         loop.predict(loop.init_belief(t), t.unknown, jax.random.split(jax.random.key(0), 3))
+
+
+def test_an_expansion_budget_makes_trials_independent_of_the_clock(task):
+    """With loop.plan_max_expansions the wall clock no longer limits a plan: a timeout no
+    plan could meet (1 µs) gives the same trial as a generous one, and a small budget ends
+    the trial as plan_budget."""
+    one = sub(task, slice(0, 1))
+    runs = [make_loop("chs", max_iters=3, plan_timeout_s=t, plan_max_expansions=20_000).run(
+        *one, np.array([7])) for t in (1e-6, 120.0)]
+    for k in ("success", "num_iters", "num_contacts", "expansions", "failure", "path_length"):
+        assert runs[0][k][0] == runs[1][k][0], k
+    tight = make_loop("chs", max_iters=3, plan_max_expansions=50).run(*one, np.array([7]))
+    assert tight["failure"][0] == "plan_budget" and 50 <= tight["expansions"][0] < 50 + 64
+
+
+def test_contact_marks_and_first_link_sources(task):
+    """`estimate` marks the voxel holding the estimated point (the paper); `snapped` the
+    robot's nearest newly covered voxel; first_link=base spans the whole arm, so its CHS set
+    holds at least the voxels of the true first link's set."""
+    one = sub(task, slice(0, 1))
+    runs = {}
+    for mark, first in (("estimate", "true"), ("snapped", "true"), ("estimate", "base")):
+        m, belief = make_loop("chs", max_iters=1, contact_mark=mark, first_link=first).run(
+            *one, np.array([7]), return_belief=True)
+        assert m["num_contacts"][0] == 1
+        runs[mark, first] = belief
+    for belief in runs.values():
+        assert np.asarray(belief.contact[0]).sum() == 1
+    est = np.argwhere(np.asarray(runs["estimate", "true"].contact[0]))[0]
+    snapped = np.argwhere(np.asarray(runs["snapped", "true"].contact[0]))[0]
+    assert np.abs(est - snapped).max() <= 3  # both near the same contact, 2 cm voxels
+    n_true = int(np.asarray(runs["estimate", "true"].data.kappa_valid[0]).sum())
+    n_base = int(np.asarray(runs["estimate", "base"].data.kappa_valid[0]).sum())
+    assert n_base >= n_true > 0
+    with pytest.raises(ValueError, match="contact_mark='voxel': must be one of estimate, snapped"):
+        LoopConfig(contact_mark="voxel")
+
+
+def test_paper_timing_is_a_constant_per_iteration(task):
+    """backend timing `paper`: every executed iteration costs PAPER_ITERATION_S (29.3 s, the
+    paper's Exec / Num Iter.), the snap to the lattice nothing; physical timing is the motion."""
+    one = sub(task, slice(0, 2))
+    paper = make_loop("chs", max_iters=2, backend=sim.GeometricConfig(timing="paper")).run(
+        *one, np.array([7, 8]))
+    assert paper["num_iters"][1] == 1  # scene 1: nothing in the way, one iteration
+    np.testing.assert_allclose(paper["exec_s"], 29.3 * paper["num_iters"], rtol=1e-6)
+    physical = make_loop("chs", max_iters=2).run(*one, np.array([7, 8]))
+    assert 0 < physical["exec_s"][1] < 29.3
+    for k in ("success", "num_iters", "expansions", "failure"):
+        np.testing.assert_array_equal(paper[k], physical[k])

@@ -14,13 +14,16 @@ import math
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
 
 import blindjax.robot as robot_lib
 from blindjax.errors import config_error
-from blindjax.world import VoxelGrid, spheres_hit, spheres_hit_fields, swept_margin
+from blindjax.world import VoxelGrid, lever_arms, spheres_hit, spheres_hit_fields, swept_margin
 
 PLANNERS = ("chs", "cmax", "wunknown")
+CMAX_METRICS = ("euclidean", "lever", "cells")
+CMAX_COSTS = ("inverse", "flat")
 # Ŵ levels: c_W(e) is the largest level exceeded by some voxel of S(e) (max occupancy over S(e),
 # quantized), computed with one distance field per level.
 OCCUPANCY_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.8, 0.9)
@@ -37,9 +40,16 @@ class CostConfig:
       and CMAX do not look at the occupancy estimate (paper, Results): for them beta applies
       only with an informative (learned) predictor; Ŵ_unknown always uses it
       (`uses_occupancy`).
-    cmax_delta: CMAX hypersphere radius in lattice cells (3 as in the CMAX reference).
-    cmax_penalty: CMAX inflated cost per unit distance at d = 1 cell (CMAX++ uses 100; 1e6
-      swamps float32).
+    cmax_delta: CMAX's neighbourhood of a discrepancy, in radians of joint-space distance
+      (`cmax_metric`). The CMAX authors' δ = 3 cells of a tenth of each joint's range is about
+      0.5-0.85 rad on the shoulder and elbow; 3 cells of our fine lattice would be 0.06 rad.
+    cmax_metric: the joint-space distance d: `euclidean` (||Δq||, rad), `lever` (each joint
+      weighted by its lever arm over the largest one: rad at the longest arm), or `cells`
+      (lattice cells, the reference code's unit; cmax_delta is then in cells).
+    cmax_cost: `inverse` (the paper: cmax_penalty · s / d, s the finest lattice step in the
+      metric's unit, so one step away costs cmax_penalty per unit distance) or `flat` (the
+      CMAX code's inflated cost: cmax_penalty anywhere within δ).
+    cmax_penalty: CMAX inflated cost per unit distance (CMAX++ uses 100; 1e6 swamps float32).
     occupied_threshold: Ŵ prunes edges through voxels above it (paper: 0.8).
     n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the
       last `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of
@@ -50,7 +60,9 @@ class CostConfig:
     planner: str = "chs"
     alpha: float = 10.0
     beta: float = 1.0
-    cmax_delta: float = 3.0
+    cmax_delta: float = 0.3
+    cmax_metric: str = "euclidean"
+    cmax_cost: str = "inverse"
     cmax_penalty: float = 100.0
     occupied_threshold: float = 0.8
     n_samples: int = 4
@@ -64,6 +76,10 @@ class CostConfig:
             value = getattr(self, name)
             if not (value >= 0 and math.isfinite(value)):
                 raise config_error(name, value, "finite and >= 0")
+        if self.cmax_metric not in CMAX_METRICS:
+            raise config_error("cmax_metric", self.cmax_metric, f"one of {', '.join(CMAX_METRICS)}")
+        if self.cmax_cost not in CMAX_COSTS:
+            raise config_error("cmax_cost", self.cmax_cost, f"one of {', '.join(CMAX_COSTS)}")
         if self.occupied_threshold not in OCCUPANCY_LEVELS:
             raise config_error("occupied_threshold", self.occupied_threshold,
                                f"one of the occupancy levels {OCCUPANCY_LEVELS}")
@@ -134,12 +150,33 @@ def chs_validity(counts, sizes, exact):
     return jnp.prod(1.0 - frac, axis=-1)
 
 
-def cmax_penalty(z_from, action, invalid_z, invalid_action, invalid_valid, delta):
-    """max over same-action discrepancies within delta cells of 1/d (inf at d = 0); (M,)."""
-    d = jnp.linalg.norm((z_from[:, None, :] - invalid_z[None]).astype(jnp.float32), axis=-1)
+def cmax_penalty(z_from, action, invalid_z, invalid_action, invalid_valid, delta, scale=None,
+                 flat: bool = False):
+    """max over same-action discrepancies within delta of 1/d (inf at d = 0), or 1 (flat);
+    (M,). d = ||(z_from - z_invalid) * scale|| (scale (D,): the metric's unit per lattice cell;
+    None = cells); the inverse penalty is normalized to min(scale) / d."""
+    dz = (z_from[:, None, :] - invalid_z[None]).astype(jnp.float32)
+    unit = 1.0
+    if scale is not None:
+        scale = jnp.asarray(scale, jnp.float32)
+        dz, unit = dz * scale, jnp.min(scale)
+    d = jnp.linalg.norm(dz, axis=-1)
     near = invalid_valid[None] & (invalid_action[None] == action[:, None]) & (d < delta)
-    inv_d = jnp.where(d > 0, 1.0 / jnp.maximum(d, 1e-6), jnp.inf)
+    inv_d = jnp.where(d > 0, unit / jnp.maximum(d, 1e-9), jnp.inf)
+    if flat:
+        inv_d = jnp.where(d > 0, 1.0, jnp.inf)
     return jnp.max(jnp.where(near, inv_d, 0.0), axis=-1, initial=0.0)
+
+
+def cmax_scale(robot: robot_lib.Robot, resolution, metric: str):
+    """(D,) the CMAX metric's unit per lattice cell of each joint (None for `cells`)."""
+    if metric == "cells":
+        return None
+    res = np.asarray(resolution, np.float64)
+    if metric == "lever":
+        arm = lever_arms(robot).max(axis=1)
+        res = res * arm / arm.max()
+    return res
 
 
 def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int,
@@ -183,12 +220,17 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
 
 
 def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig,
-                   with_predictor: bool = False):
+                   with_predictor: bool = False, resolution=None):
     """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`.
 
     with_predictor: an informative predictor supplies the occupancy estimate, so beta applies
-    to CHS and CMAX too (`CostConfig.uses_occupancy`).
+    to CHS and CMAX too (`CostConfig.uses_occupancy`). resolution: (D,) the lattice's steps
+    (rad), which CMAX's metric needs unless it counts cells.
     """
+    if config.planner == "cmax" and config.cmax_metric != "cells" and resolution is None:
+        raise ValueError(f"CMAX with cmax_metric={config.cmax_metric!r} needs the lattice "
+                         "resolution: make_edge_cost(..., resolution=...)")
+    scale = cmax_scale(robot, resolution, config.cmax_metric) if config.planner == "cmax" else None
     n, n_count = config.n_samples, config.count_samples
     t = jnp.arange(1, n + 1, dtype=jnp.float32) / n
     margin = swept_margin(grid)
@@ -217,7 +259,8 @@ def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig,
             penalty += config.alpha * (1.0 / jnp.maximum(p_valid, 1e-12) - 1.0)
         if config.planner == "cmax":
             pen = cmax_penalty(z_abs, action, data.invalid_z, data.invalid_action,
-                               data.invalid_valid, config.cmax_delta)
+                               data.invalid_valid, config.cmax_delta, scale,
+                               config.cmax_cost == "flat")
             penalty += config.cmax_penalty * jnp.where(jnp.isinf(pen), 0.0, pen)
         if config.uses_occupancy(with_predictor):
             hits = jnp.any(spheres_hit_fields(grid, data.level_dist, flat, margin), axis=-2)
@@ -268,7 +311,8 @@ def level_distance_fields(grid: VoxelGrid, occupancy_estimate, distance_fn) -> j
 
 
 __all__ = [
-    "PLANNERS", "OCCUPANCY_LEVELS", "CostConfig", "CostData", "chs_validity", "cmax_penalty",
+    "PLANNERS", "OCCUPANCY_LEVELS", "CMAX_METRICS", "CMAX_COSTS", "CostConfig", "CostData",
+    "chs_validity", "cmax_penalty", "cmax_scale",
     "kappa_counts", "flatten_sets",
     "make_edge_cost", "make_heuristic", "empty_cost_data", "level_distance_fields",
 ]

@@ -51,9 +51,9 @@ from blindjax.planning import hashtable
 from blindjax.planning import lattice as lat
 from blindjax.planning.lattice import Lattice
 
-RUNNING, FOUND, NO_PATH, TIMEOUT, CAPACITY = 0, 1, 2, 3, 4
+RUNNING, FOUND, NO_PATH, TIMEOUT, CAPACITY, BUDGET = 0, 1, 2, 3, 4, 5
 STATUS_NAMES = {RUNNING: "RUNNING", FOUND: "FOUND", NO_PATH: "NO_PATH", TIMEOUT: "TIMEOUT",
-                CAPACITY: "CAPACITY"}
+                CAPACITY: "CAPACITY", BUDGET: "BUDGET"}
 
 _NO_ROW = np.int32(np.iinfo(np.int32).max)
 
@@ -135,6 +135,8 @@ class SearchState:
       z_goal: (D,) int32 goal vertex.
       eps: () float32 heuristic weight >= 1.
       max_steps: () int32 steps before TIMEOUT.
+      max_expansions: () int32 expansions before BUDGET (a deterministic budget: the check
+        runs before each step, so a search stops within pop_batch - 1 nodes past it).
       table: HashTable, (N * table_factor,) fields: packed z -> node index.
       node_key0, node_key1: (N,) uint32 packed z - z_min of each node.
       g: (N,) float32 best cost found from the start.
@@ -147,7 +149,7 @@ class SearchState:
       goal_node: () int32 node of the goal vertex, -1 until reached.
       g_goal: () float32 best goal cost found, inf until reached.
       min_f: () float32 min f over open nodes at the last check (inf when open is empty).
-      status: () int32 RUNNING, FOUND, NO_PATH, TIMEOUT (max_steps) or CAPACITY.
+      status: () int32 RUNNING, FOUND, NO_PATH, TIMEOUT (max_steps), CAPACITY or BUDGET.
       steps: () int32 steps run.
       expansions: () int32 nodes popped and expanded.
       bad_costs: () int32 edge costs that were NaN, <= 0 or below c_dist (a cost-model bug).
@@ -159,6 +161,7 @@ class SearchState:
     z_goal: jax.Array
     eps: jax.Array
     max_steps: jax.Array
+    max_expansions: jax.Array
     table: hashtable.HashTable
     node_key0: jax.Array
     node_key1: jax.Array
@@ -184,7 +187,8 @@ class PlanResult:
     """Search outcome per scene (leading batch axis B when the search was batched).
 
     Fields:
-      status: () int32 FOUND, NO_PATH, TIMEOUT or CAPACITY (RUNNING never leaves `plan`).
+      status: () int32 FOUND, NO_PATH, TIMEOUT, CAPACITY or BUDGET (max_expansions spent;
+        RUNNING never leaves `plan`).
       path: (L_max, D) int32 lattice vertices start..goal, padded with the goal (or zeros).
       path_len: () int32 vertices in the path (0: no goal reached).
       path_complete: () bool the whole path fitted in L_max.
@@ -219,12 +223,15 @@ def _heuristic(config: SearchConfig, lattice: Lattice, cost_data, z_goal, z):
     return h_dist, jnp.maximum(h_dist, extra)
 
 
+NO_BUDGET = 2 ** 31 - 1
+
+
 def init(config: SearchConfig, lattice: Lattice, cost_data, z_goal, eps=1.0,
-         max_steps=2 ** 30) -> SearchState:
+         max_steps=2 ** 30, max_expansions=NO_BUDGET) -> SearchState:
     """Search state of one scene with the start (z = 0) open. Jittable and vmappable.
 
-    z_goal: (D,) int goal vertex; eps: () heuristic weight (>= 1); max_steps: () step budget
-    (both per scene under vmap, traced: no recompilation when they change).
+    z_goal: (D,) int goal vertex; eps: () heuristic weight (>= 1); max_steps: () step budget;
+    max_expansions: () expansion budget (all traced: no recompilation when they change).
     """
     n = config.capacity
     dim = lattice.dim
@@ -245,7 +252,8 @@ def init(config: SearchConfig, lattice: Lattice, cost_data, z_goal, eps=1.0,
     f_open = jnp.full((n,), jnp.inf, jnp.float32).at[0].set(f0)
     return SearchState(
         lattice=lattice, cost_data=cost_data, z_goal=z_goal, eps=eps,
-        max_steps=jnp.asarray(max_steps, jnp.int32), table=table,
+        max_steps=jnp.asarray(max_steps, jnp.int32),
+        max_expansions=jnp.asarray(max_expansions, jnp.int32), table=table,
         node_key0=jnp.zeros((n,), jnp.uint32).at[0].set(k0[0]),
         node_key1=jnp.zeros((n,), jnp.uint32).at[0].set(k1[0]),
         g=jnp.full((n,), jnp.inf, jnp.float32).at[0].set(0.0),
@@ -274,8 +282,9 @@ def _check(s: SearchState):
     found = (s.g_goal < jnp.inf) & (s.g_goal <= min_f)
     no_path = (min_f == jnp.inf) & (s.g_goal == jnp.inf)
     out_of_steps = s.steps >= s.max_steps
-    status = jnp.where(found, FOUND, jnp.where(no_path, NO_PATH,
-                                               jnp.where(out_of_steps, TIMEOUT, RUNNING)))
+    spent = s.expansions >= s.max_expansions
+    status = jnp.where(out_of_steps, TIMEOUT, RUNNING)
+    status = jnp.where(found, FOUND, jnp.where(no_path, NO_PATH, jnp.where(spent, BUDGET, status)))
     status = jnp.where(s.status == RUNNING, status, s.status).astype(jnp.int32)
     return status, min_f, blocks
 
@@ -440,7 +449,7 @@ def run_chunk(state: SearchState, n_steps) -> SearchState:
     return _drop_batch(s) if single else s
 
 
-_INPUTS = ("lattice", "cost_data", "z_goal", "eps", "max_steps")
+_INPUTS = ("lattice", "cost_data", "z_goal", "eps", "max_steps", "max_expansions")
 
 
 def _run_chunk_split(arrays: SearchState, inputs: dict, n_steps):
@@ -544,14 +553,15 @@ def _solve(config, lattice, cost_data, z_goal, eps, max_steps, path_max):
     return result(state, path_max)
 
 
-_init_batched = jax.jit(jax.vmap(init, in_axes=(None, 0, 0, 0, 0, None)), static_argnums=0)
+_init_batched = jax.jit(jax.vmap(init, in_axes=(None, 0, 0, 0, 0, None, None)),
+                       static_argnums=0)
 
 
 def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
          heuristic_fn: HeuristicFn | None = None, *, pop_batch: int = 64,
          capacity: int = 2 ** 17, max_steps: int = 1_000_000, timeout_s: float = 5.0,
          path_max: int = 1024, chunk_s: float = 0.05, compact_to: int = 8,
-         **config_kw) -> PlanResult:
+         max_expansions: int | None = None, **config_kw) -> PlanResult:
     """Host-side planner: jitted chunks of steps until every scene is done or timeout_s.
 
     lattice, cost_data and z_goal describe one scene ((D,) lattice fields, (D,) z_goal) or B
@@ -564,7 +574,8 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
     alone in a batch of compact_to (padded with a finished scene). A step costs in proportion to
     the batch, so the last, hardest scenes get many more steps before timeout_s; each scene's
     search is the same step for step. That batch size compiles once, outside the clock. 0 = off.
-    Raises ValueError (naming the value) for a start or goal outside the lattice.
+    max_expansions: a deterministic budget of expanded nodes per scene (BUDGET when spent);
+    None = none. Raises ValueError (naming the value) for a start or goal outside the lattice.
     """
     batched = np.ndim(lattice.q_start) == 2
     lat.check_vertex(lattice, z_goal)  # before batching, so errors name the caller's index
@@ -583,9 +594,13 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
         raise ValueError(f"compact_to must be an int >= 0, got {compact_to!r}")
     if not 0 <= int(max_steps) < 2 ** 31 - 1:
         raise ValueError(f"max_steps must be in [0, 2**31 - 1), got {max_steps}")
+    if max_expansions is not None and not 1 <= int(max_expansions) < NO_BUDGET:
+        raise ValueError(f"max_expansions must be in [1, 2**31 - 1) or None, got {max_expansions}")
+    budget = NO_BUDGET if max_expansions is None else int(max_expansions)
     config = SearchConfig(edge_cost_fn, heuristic_fn, pop_batch, capacity, **config_kw)
     state = _init_batched(config, lattice, cost_data, jnp.asarray(z_goal),
-                          jnp.asarray(eps, jnp.float32), jnp.asarray(max_steps, jnp.int32))
+                          jnp.asarray(eps, jnp.float32), jnp.asarray(max_steps, jnp.int32),
+                          jnp.asarray(budget, jnp.int32))
     state = jax.block_until_ready(_run_chunk_donated(state, 0))  # compiles outside the clock
     done_at = np.full((n_scenes,), np.nan)
     rows = np.arange(n_scenes)  # the scene of each row of `state` (-1: padding)

@@ -86,10 +86,13 @@ class Executor(Protocol):
 
     Each backend applies its own jit/vmap (a simulator vmaps over scenes; a real arm runs one
     scene at a time). `world` is the backend's own view of the scenes (`world_of`), kept apart
-    from what the planner knows.
+    from what the planner knows. iteration_overhead_s: time the loop adds to each
+    plan–execute iteration's execution beyond what the record says (a timing model's fixed
+    cost, e.g. the geometric backend's `timing: paper`; 0 where the record holds it all).
     """
 
     name: str
+    iteration_overhead_s: float
 
     def world_of(self, scenes) -> Any:
         """What this backend needs about a batch of `blindjax.world.scenes.Scenes`."""

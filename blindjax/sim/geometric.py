@@ -25,19 +25,33 @@ from blindjax.world import VoxelGrid, distance_field, free_of_spheres, spheres_h
 FINE_SAMPLES = 32  # q_col within 1/32 of an edge: well under a voxel of travel
 
 
+TIMINGS = ("physical", "paper")
+PAPER_ITERATION_S = 29.3
+"""The paper's execution time per plan–execute iteration: the mean of Exec / Num Iter. over
+the six predictor-free rows of its Table I (31.1, 31.1, 30.5 s pipes; 28.9, 27.4, 27.0 s
+shelf for CHS, CMAX, Ŵ), each within 8 % of it. The paper's per-iteration times barely depend on
+how far the arm moved (CMAX moves about a third of CHS's distance per iteration at the same
+time), so the fit is a constant per iteration, not a speed."""
+
+
 @dataclasses.dataclass(frozen=True)
 class GeometricConfig:
     """Simulated robot timing (conf/backend/geometric.yaml gives the reasons).
 
-    joint_speed (rad/s) and joint_accel (rad/s^2): a cautious trapezoidal profile over the
-    joint-space length of each executed segment; settle_s: pause per contact (detection,
-    stop, retract settling); n_samples: collision samples per edge.
+    timing: `physical`, the time of the motion itself: a cautious trapezoidal profile
+      (joint_speed rad/s, joint_accel rad/s^2) over the joint-space length of each executed
+      segment, plus settle_s per contact (detection, stop, retract settling); or `paper`, a
+      constant paper_iteration_s per plan–execute iteration, so that Exec (s) and Total (s)
+      compare with the paper's Table I (`PAPER_ITERATION_S` gives the fit).
+    n_samples: collision samples per edge.
     """
 
     joint_speed: float = 0.3
     joint_accel: float = 1.0
     settle_s: float = 1.0
     n_samples: int = 4
+    timing: str = "physical"
+    paper_iteration_s: float = PAPER_ITERATION_S
 
     def __post_init__(self):
         for name in ("joint_speed", "joint_accel"):
@@ -47,6 +61,10 @@ class GeometricConfig:
             raise config_error("settle_s", self.settle_s, ">= 0")
         if self.n_samples < 2:
             raise config_error("n_samples", self.n_samples, ">= 2")
+        if self.timing not in TIMINGS:
+            raise config_error("timing", self.timing, f"one of {', '.join(TIMINGS)}")
+        if not self.paper_iteration_s >= 0:
+            raise config_error("paper_iteration_s", self.paper_iteration_s, ">= 0")
 
 
 @struct.dataclass(frozen=True)
@@ -110,6 +128,8 @@ def make_execute_one(grid: VoxelGrid, robot: robot_lib.Robot, config: GeometricC
         exec_s = trapezoid_time(out_len, config.joint_speed, config.joint_accel)
         exec_s += jnp.where(contact, trapezoid_time(back_len, config.joint_speed,
                                                     config.joint_accel) + config.settle_s, 0.0)
+        if config.timing == "paper":  # the constant comes per iteration (iteration_overhead_s)
+            exec_s = jnp.zeros_like(exec_s)
 
         free = free_of_spheres(grid, spheres, jnp.arange(n_edges) < n_done, max_radius)
         q_end = jnp.where(contact, q0[e], path[jnp.maximum(n_vertices - 1, 0)])
@@ -136,6 +156,7 @@ class GeometricBackend:
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot,
                  config: GeometricConfig = GeometricConfig()):
         self.grid, self.robot, self.config = grid, robot, config
+        self.iteration_overhead_s = config.paper_iteration_s if config.timing == "paper" else 0.0
         one = make_execute_one(grid, robot, config)
         self._execute = jax.jit(jax.vmap(one))
 

@@ -1,6 +1,9 @@
 # @package _global_
 # The paper's Table I: 200 random scenes per domain for every planner variant, 20 iterations
-# at most, 5 s planning timeout (those two are the defaults in config.yaml).
+# at most, 5 s planning timeout (the LoopConfig defaults), Ŵ marking the voxel of the noisy
+# contact estimate (loop.contact_mark: estimate, the default), and the paper's execution
+# timing (29.3 s per iteration), so Exec and Total compare. Every row runs at the same batch
+# size with the same compaction (loop.compact_to).
 #
 #   python -m experiments.run experiment=table1
 #
@@ -15,6 +18,8 @@ loop:
   # pop_batch * 12 nodes: 2^16 slots fill after ~21 steps, short of a 60-100 edge path, so the
   # table needs 2^19 (~27 MB per scene, ~5.5 GB for 200 scenes).
   capacity: 524288
+backend:
+  timing: paper    # blindjax.sim.geometric.PAPER_ITERATION_S; `physical` is the motion's time
 
 hydra:
   mode: MULTIRUN

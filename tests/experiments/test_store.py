@@ -203,9 +203,15 @@ def test_schema_violations_name_the_column(tmp_path, changes, column):
 
 
 def test_failure_kinds():
-    assert FAILURES == ("max_iters", "plan_timeout", "plan_capacity", "no_path", "error")
-    rows = [trial(0, failure="plan_capacity"), trial(3, failure="plan_timeout")]
-    assert validate_rows(rows).column("failure").to_pylist() == ["plan_capacity", "plan_timeout"]
+    assert FAILURES == ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path",
+                        "error")
+    rows = [trial(0, failure="plan_capacity"), trial(3, failure="plan_timeout"),
+            trial(4, success=False, failure="plan_budget")]
+    assert validate_rows(rows).column("failure").to_pylist() == ["plan_capacity", "plan_timeout",
+                                                                 "plan_budget"]
+    # the loop's labels are the store's
+    from blindjax.loop import FAILURES as LOOP_FAILURES
+    assert set(LOOP_FAILURES) == set(FAILURES) | {""}
 
 
 def test_plan_wall_s_follows_plan_s():

@@ -113,6 +113,29 @@ def test_cmax_penalty_matches_brute_force():
     assert np.isinf(got[0])
 
 
+@pytest.mark.parametrize("flat", [False, True])
+def test_cmax_penalty_in_radians_matches_brute_force(flat):
+    """δ and d in radians of a weighted joint-space metric: d = ||Δz · scale||, the inverse
+    penalty min(scale) / d, the flat one 1 inside δ; inf only on the discrepancy itself."""
+    rng = np.random.default_rng(4)
+    scale = np.array([0.02, 0.02, 0.033, 0.135, 0.27, 0.3])
+    inv_z = rng.integers(-4, 5, (6, 6)).astype(np.int32)
+    inv_a = rng.integers(0, 2, 6).astype(np.int32)
+    z = np.concatenate([inv_z[:2], rng.integers(-4, 5, (60, 6))]).astype(np.int32)
+    a = np.concatenate([inv_a[:2], rng.integers(0, 2, 60)]).astype(np.int32)
+    delta = 0.5
+    got = np.asarray(costs.cmax_penalty(z, a, inv_z, inv_a, np.ones(6, bool), delta, scale, flat))
+    for i in range(len(z)):
+        best = 0.0
+        for k in range(6):
+            d = np.linalg.norm((z[i] - inv_z[k]) * scale)
+            if inv_a[k] == a[i] and d < delta:
+                best = max(best, np.inf if d == 0 else (1.0 if flat else 0.02 / d))
+        assert got[i] == pytest.approx(best, rel=1e-5), i
+    assert np.isinf(got[0]) and np.isinf(got[1])
+    assert 0 < np.sum((got > 0) & np.isfinite(got))  # some neighbours are penalized
+
+
 def contact_hypotheses(rng, occ, n_contacts):
     """Collide random edges with the ground truth; build κ like the loop does."""
     dist = W.distance_field(GRID, jnp.asarray(occ))
@@ -157,7 +180,8 @@ def test_chs_and_cmax_never_prune_a_free_edge(seed):
     assume(free_edges.sum() >= 5)  # a draw whose random world leaves almost no edge free
     z = jnp.asarray(rng.integers(10, 20, (256, 6)), jnp.int32)  # not the invalidated vertices
     for planner in ("chs", "cmax"):
-        fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner=planner)))
+        fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner=planner),
+                                          resolution=np.full(6, 0.05)))
         c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
         assert np.all(np.isfinite(c[free_edges])), planner
         assert np.all(c >= np.linalg.norm(q1 - q0, axis=1) - 1e-6)  # heuristic stays admissible
@@ -209,7 +233,8 @@ def test_known_occupancy_and_invalidated_edges_are_infinite():
     data = costs.empty_cost_data(GRID, 0, 8, 2).replace(known_dist=W.distance_field(GRID, jnp.asarray(wall)))
     z = jnp.asarray(np.arange(16)[:, None] * np.ones(6), jnp.int32)
     data = chs.add_invalid_edge(data, 0, z[3], a[3])
-    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax")))
+    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax"),
+                                      resolution=np.full(6, 0.05)))
     c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert np.isinf(c[0]) and np.isinf(c[3])
 
@@ -221,3 +246,7 @@ def test_bad_cost_config_is_a_clear_error():
         costs.CostConfig(alpha=-1)
     with pytest.raises(ValueError, match="occupied_threshold=0.75: must be one of"):
         costs.CostConfig(occupied_threshold=0.75)
+    with pytest.raises(ValueError, match="cmax_metric='manhattan': must be one of"):
+        costs.CostConfig(cmax_metric="manhattan")
+    with pytest.raises(ValueError, match="needs the lattice resolution"):
+        costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax"))

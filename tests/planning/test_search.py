@@ -183,6 +183,32 @@ def test_max_steps_is_timeout():
     assert int(r.status) == search.FOUND and int(r.path_len) == 21
 
 
+def test_expansion_budget_is_deterministic():
+    """max_expansions stops a search with BUDGET once that many nodes were expanded (checked
+    before each step: at most pop_batch - 1 more), the same way every run; a budget the
+    search does not need changes nothing (compared with heapq's optimum, eps = 1)."""
+    la = Lattice.create(np.zeros(2), [0.1, 0.1], [-60, -60], [60, 60])
+    z_goal = np.array([40, -30], np.int32)
+    cost = ref.make_cost(la.resolution, z_goal, 7, 50, 100)
+    p = dict(lattice=la, z_goal=z_goal, cost=cost)
+    free = search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
+                       timeout_s=60.0)
+    assert int(free.status) == search.FOUND
+    assert float(free.cost) == pytest.approx(_reference(p)[0], rel=1e-5)
+    n = int(free.expansions)
+    runs = [search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
+                        timeout_s=60.0, max_expansions=n // 3) for _ in range(2)]
+    for r in runs:
+        assert int(r.status) == search.BUDGET and n // 3 <= int(r.expansions) < n // 3 + 8
+    _assert_same(runs[0], runs[1])
+    roomy = search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
+                        timeout_s=60.0, max_expansions=10 * n)
+    _assert_same(roomy, free)
+    with pytest.raises(ValueError, match="max_expansions must be in"):
+        search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
+                    max_expansions=0)
+
+
 def _sleepy_cost(data, q_from, q_to, z_from, action):
     """toy_cost plus a 2 ms host sleep per step, so a search reliably outlasts a timeout."""
     def sleep(x):

@@ -8,7 +8,9 @@ bind: a 600 s planning timeout that no plan reaches on a 2-core CPU (the node ta
 slots at 64 pops per step, fills long before: hard plans end deterministically as a full
 table), and 4 iterations at most. What a trial then holds depends only on the code, never on the machine's
 load. The JSON files were recorded with this script at commit 77dde02 (before the stages were
-made pluggable), where a full node table was still labelled `plan_timeout`.
+made pluggable), where a full node table was still labelled `plan_timeout`. Settings whose
+defaults changed since are pinned back to 77dde02's behaviour by LEGACY (appended after that
+commit: rerunning this script there needs LEGACY emptied).
 """
 
 from __future__ import annotations
@@ -25,6 +27,8 @@ HERE = Path(__file__).resolve().parent
 CASES = [("pipes", "chs"), ("pipes", "wunknown"), ("shelf", "chs"), ("shelf", "wunknown")]
 OVERRIDES = ["~experiment", "n_scenes=8", "batch_size=8", "seed=11", "loop.max_iters=4",
              "loop.plan_timeout_s=600"]  # and the default node table: 2^16 slots, 64 pops a step
+# What reproduces 77dde02 where a later default differs (that commit had no such key).
+LEGACY = ["loop.contact_mark=snapped"]
 TIMING = ("plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices")
 FLOAT_COLUMNS = ("path_length",)
 
@@ -36,7 +40,7 @@ def compute(domain: str, planner: str, n_scenes: int = 8) -> list[dict]:
     from experiments.run import run_job
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=OVERRIDES + [
+        cfg = compose("config", overrides=OVERRIDES + LEGACY + [
             f"domain={domain}", f"planner={planner}", "devices=1", f"n_scenes={n_scenes}",
             f"batch_size={n_scenes}"])
     with tempfile.TemporaryDirectory() as out:

@@ -17,8 +17,10 @@ class PrintTable(Callback):
         sweep_dir = Path(config.hydra.sweep.dir)
         if not tables.find_job_dirs([sweep_dir]):
             return
-        cells = tables.summarize(tables.load_trials([sweep_dir]))
-        paths = tables.write(cells, sweep_dir / "table1")
+        table = tables.load_trials([sweep_dir])
+        cells = tables.summarize(table)
+        settings = tables.settings_note(table)
+        paths = tables.write(cells, sweep_dir / "table1", settings=settings)
         print()
-        print(tables.render_markdown(cells))
+        print(tables.render_markdown(cells, settings=settings))
         print("table and figure: " + ", ".join(map(str, paths)))

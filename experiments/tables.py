@@ -7,14 +7,17 @@ Each DIR is searched recursively for job directories (those holding `trials.parq
 store's part files, see `experiments.store`); a sweep directory therefore brings all its jobs.
 Trials are grouped by (planner, predictor, domain) and shown in the paper's row order (CHS,
 CHS + CNN, CHS + Diffusion, CMAX, ..., Ŵ + Diffusion) with a Pipes and a Shelf block of
-Succ. Rate, Num Iter., Plan/Exec/Pred/Total (s) and n. `--paper` puts the paper's value in
-parentheses beside each of ours (and lists all nine rows). `--plan-column` picks the trial
-column that Plan (s) shows (see `PLAN_NOTES`). Writes `<out>.md`, `<out>.tex` and `<out>.png`.
+Succ. Rate, Num Iter., Iter. (succ.) (the mean over successful trials only; not in the paper),
+Plan/Exec/Pred/Total (s) and n. `--paper` puts the paper's value in parentheses beside each of
+ours (and lists all nine rows). `--plan-column` picks the trial column that Plan (s) shows (see
+`PLAN_NOTES`). Under the table a settings note lists the budgets and settings of the jobs (from
+their `store_meta.json`, see `settings_note`). Writes `<out>.md`, `<out>.tex` and `<out>.png`.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from dataclasses import dataclass
@@ -23,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from experiments.store import PARTS_DIR, TRIALS_FILE, TrialStore
+from experiments.store import META_FILE, PARTS_DIR, TRIALS_FILE, TrialStore
 
 DOMAINS = ("pipes", "shelf")
 DOMAIN_TITLES = {"pipes": "Pipes (Valve Manipulation)", "shelf": "Shelf (Object Retrieval)"}
@@ -32,8 +35,11 @@ PREDICTORS = ("none", "cnn", "diffusion")
 ROWS = tuple((p, q) for p in PLANNERS for q in PREDICTORS)
 """(planner, predictor) in the paper's row order."""
 
-METRICS = ("succ", "iters", "plan", "exec", "pred", "total")
-METRIC_TITLES = ("Succ. Rate", "Num Iter.", "Plan (s)", "Exec (s)", "Pred (s)", "Total (s)")
+METRICS = ("succ", "iters", "iters_success", "plan", "exec", "pred", "total")
+METRIC_TITLES = ("Succ. Rate", "Num Iter.", "Iter. (succ.)", "Plan (s)", "Exec (s)", "Pred (s)",
+                 "Total (s)")
+PAPER_METRICS = ("succ", "iters", "plan", "exec", "pred", "total")
+"""The metrics of each `PAPER` tuple, in its order (the paper has no iters_success)."""
 _COLUMN_OF = {"succ": "success", "iters": "num_iters", "plan": "plan_s", "exec": "exec_s",
               "pred": "pred_s", "total": "total_s"}
 
@@ -73,8 +79,10 @@ PAPER = {
 CAPTION = (
     "Comparison of planners in simulation (blindjax reproduction of Table I). Each cell is the "
     "mean over all n trials of that planner, predictor and domain; failed trials are included "
-    "in every column: they count 0 in Succ. Rate, and Num Iter. and the times include the "
-    "iterations and seconds they used before failing. Times are cumulative seconds per trial. "
+    "in every column but Iter. (succ.): they count 0 in Succ. Rate, and Num Iter. and the times "
+    "include the iterations and seconds they used before failing. Iter. (succ.) is the mean "
+    "Num Iter. of the successful trials alone (– where none succeeded; the paper does not "
+    "report it). Times are cumulative seconds per trial. "
     "Pred (s) comes from batched runs: the wall time of each batched prediction step is divided "
     "equally among the scenes still active in it; the note below the table says what Plan (s) "
     "shows. Exec (s) is the execution time reported by the backend; Total (s) is the trial's "
@@ -105,6 +113,7 @@ class Cell:
     n: int
     succ: float
     iters: float
+    iters_success: float | None  # mean num_iters of the successful trials; None: none succeeded
     plan: float
     exec: float
     pred: float
@@ -155,23 +164,30 @@ def load_trials(paths) -> pa.Table:
 # Summary
 
 
+def select_backend(table: pa.Table, backend: str | None = None) -> pa.Table:
+    """The trials of `backend`; None: all trials, which must then be of one backend."""
+    backends = sorted(set(table.column("backend").to_pylist()))
+    if backend is not None:
+        if backend not in backends:
+            raise ValueError(f"no trials with backend {backend!r} (have {backends})")
+        mask = np.array(table.column("backend").to_pylist()) == backend
+        return table.filter(pa.array(mask))
+    if len(backends) > 1:
+        raise ValueError(f"trials of several backends {backends}: choose one with --backend")
+    return table
+
+
 def summarize(table: pa.Table, backend: str | None = None,
               plan_column: str = "plan_s") -> dict[tuple[str, str, str], Cell]:
-    """{(planner, predictor, domain): Cell} of means over all trials (failures included).
+    """{(planner, predictor, domain): Cell} of means over all trials (failures included), and
+    `Cell.iters_success`, the mean num_iters of the successful trials (None if none succeeded).
 
     `plan_column` (a key of `PLAN_NOTES`) is the column averaged into `Cell.plan`. A cell with
     trials that lack it (tables written before plan_wall_s existed) shows NaN there.
     """
     if plan_column not in PLAN_NOTES:
         raise ValueError(f"plan_column must be one of {tuple(PLAN_NOTES)}, got {plan_column!r}")
-    backends = sorted(set(table.column("backend").to_pylist()))
-    if backend is not None:
-        if backend not in backends:
-            raise ValueError(f"no trials with backend {backend!r} (have {backends})")
-        mask = np.array(table.column("backend").to_pylist()) == backend
-        table = table.filter(pa.array(mask))
-    elif len(backends) > 1:
-        raise ValueError(f"trials of several backends {backends}: choose one with --backend")
+    table = select_backend(table, backend)
     if table.num_rows and table.column(plan_column).null_count == table.num_rows:
         raise ValueError(f"no trial has {plan_column} (their tables predate it); "
                          "show plan_s (--plan-column plan_s)")
@@ -184,7 +200,9 @@ def summarize(table: pa.Table, backend: str | None = None,
         sel = ((keys["planner"] == key[0]) & (keys["predictor"] == key[1])
                & (keys["domain"] == key[2]))
         means = {m: float(np.mean(v[sel])) for m, v in values.items()}
-        cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), **means)
+        won = sel & (values["succ"] == 1.0)
+        iters_success = float(np.mean(values["iters"][won])) if won.any() else None
+        cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), iters_success=iters_success, **means)
     return cells
 
 
@@ -202,23 +220,163 @@ def _fmt(value: float | None) -> str:
 def _block(cells, row, domain, paper: bool) -> list[str]:
     cell = cells.get((*row, domain))
     ref = PAPER.get(row, {}).get(domain) if paper else None
+    ref = dict(zip(PAPER_METRICS, ref)) if ref is not None else {}
     out = []
-    for i, m in enumerate(METRICS):
+    for m in METRICS:
         s = _fmt(getattr(cell, m) if cell else None)
-        if paper and ref is not None:
-            s += f" ({_fmt(float(ref[i]))})"
+        if m in ref:
+            s += f" ({_fmt(float(ref[m]))})"
         out.append(s)
     n = str(cell.n) if cell else "0"
-    if paper and ref is not None:
+    if ref:
         n += f" ({PAPER_N})"
     return out + [n]
+
+
+# --------------------------------------------------------------------------------------------
+# Settings note: the budgets and settings of the jobs, from their store_meta.json
+
+NOT_RECORDED = "not recorded"
+_MISSING = object()
+
+
+def _get(meta, *paths):
+    """The value at the first dotted path that `meta` holds (e.g. "loop.pop_batch"), else
+    _MISSING. Later paths are where the older, flatter store_meta.json layout kept the value."""
+    for path in paths:
+        node = meta
+        for key in path.split("."):
+            if not isinstance(node, dict) or key not in node:
+                break
+            node = node[key]
+        else:
+            return node
+    return _MISSING
+
+
+def _text(value, unit: str = "") -> str:
+    if value is _MISSING:
+        return NOT_RECORDED
+    if isinstance(value, float):
+        return f"{value:g}{unit}"
+    return f"{value}{unit}"
+
+
+def _count(n: int) -> str:
+    """200000 -> '2e5'; numbers that three significant digits do not give exactly stay whole."""
+    mantissa, exponent = f"{n:.2e}".split("e")
+    if int(exponent) >= 4 and float(f"{n:.2e}") == n:
+        return mantissa.rstrip("0").rstrip(".") + "e" + str(int(exponent))
+    return str(n)
+
+
+def _plan_budget(meta) -> str:
+    expansions = _get(meta, "loop.plan_max_expansions")
+    if isinstance(expansions, int):
+        return f"{_count(expansions)} expansions per plan call (deterministic)"
+    # No expansion budget (null, or a meta from before the option existed): the wall clock.
+    timeout = _get(meta, "loop.plan_timeout_s")
+    return NOT_RECORDED if timeout is _MISSING else f"wall clock {_text(timeout)} s"
+
+
+def _contact_mark(meta) -> str:
+    mark = _get(meta, "loop.contact_mark")
+    if mark != "estimate":
+        return _text(mark)
+    return f"estimate (radius {_text(_get(meta, 'loop.contact_mark_radius_m'), ' m')})"
+
+
+def _named(name_path: str, detail: str, *paths: str, unit: str = ""):
+    """'<name> (<detail> <value>)', the detail left out where the meta has none."""
+    def render(meta) -> str:
+        value = _get(meta, *paths)
+        name = _text(_get(meta, name_path))
+        return name if value is _MISSING else f"{name} ({detail} {_text(value, unit)})"
+    return render
+
+
+def _at(*paths: str, unit: str = ""):
+    return lambda meta: _text(_get(meta, *paths), unit)
+
+
+SETTINGS = (
+    ("plan budget", _plan_budget),
+    ("pop_batch", _at("loop.pop_batch", "planner.pop_batch")),
+    ("capacity", _at("loop.capacity", "planner.capacity")),
+    ("compact_to", _at("loop.compact_to")),
+    ("contact mark", _contact_mark),
+    ("first_link", _at("loop.first_link")),
+    ("backend", _named("backend.name", "timing", "backend.config.timing")),
+    ("contact", _named("contact.name", "noise", "contact.config.noise_m",
+                       "backend.contact_noise_m", unit=" m")),
+)
+"""(title, meta -> text) of the settings the note lists for every job."""
+CMAX_SETTINGS = (
+    ("CMAX delta", _at("loop.cost.cmax_delta", "planner.cmax_delta")),
+    ("CMAX metric", _at("loop.cost.cmax_metric")),
+    ("CMAX cost", _at("loop.cost.cmax_cost")),
+)
+"""Settings the note lists for the jobs of CMAX rows only."""
+
+
+def read_meta(job: Path) -> dict | None:
+    """The job's store_meta.json (None if it has none)."""
+    path = Path(job) / META_FILE
+    if not path.exists():
+        return None
+    try:
+        meta = json.loads(path.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{path} is not valid JSON ({e}); repair or delete it") from e
+    if not isinstance(meta, dict):
+        raise ValueError(f"{path} must hold a JSON object of settings, not {type(meta).__name__}")
+    return meta
+
+
+def job_settings(meta: dict | None, planner: str) -> dict[str, str]:
+    """{title: text} of one job's settings; NOT_RECORDED where `meta` lacks them."""
+    specs = SETTINGS + (CMAX_SETTINGS if planner == "cmax" else ())
+    return {title: render(meta or {}) for title, render in specs}
+
+
+def settings_note(table: pa.Table,
+                  backend: str | None = None) -> list[tuple[str, list[tuple[str, str]]]]:
+    """[(label, [(title, text), ...]), ...]: first ("All rows", the settings every job shares),
+    then per row (planner, predictor, domain) the settings its jobs do not share with all
+    (values of several jobs of one row joined by ' / '). `table` is `load_trials`'s (its
+    `source` column names the job directories); `backend` selects trials as in `summarize`.
+    """
+    table = select_backend(table, backend)
+    columns = ("source", "planner", "predictor", "domain")
+    jobs = sorted(set(zip(*(table.column(c).to_pylist() for c in columns))))
+    per_row: dict[tuple[str, str, str], list[dict[str, str]]] = {}
+    for source, *row in jobs:
+        per_row.setdefault(tuple(row), []).append(job_settings(read_meta(source), row[0]))
+    titles = [t for t, _ in SETTINGS + CMAX_SETTINGS]
+    values = {t: {s[t] for js in per_row.values() for s in js if t in s} for t in titles}
+    shared = [(t, next(iter(values[t]))) for t in titles if len(values[t]) == 1]
+    note = [("All rows", shared)] if shared else []
+    order = {(*r, d): i for i, (r, d) in enumerate((r, d) for r in ROWS for d in DOMAINS)}
+    for row in sorted(per_row, key=lambda r: (order.get(r, len(order)), r)):
+        differing = [(t, " / ".join(sorted({s[t] for s in per_row[row] if t in s})))
+                     for t in titles if len(values[t]) > 1 and t in per_row[row][0]]
+        if differing:
+            note.append((f"{label(*row[:2])}, {row[2].capitalize()}", differing))
+    return note
 
 
 # --------------------------------------------------------------------------------------------
 # Rendering
 
 
-def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s") -> str:
+def _settings_items(settings) -> list[tuple[str, str]]:
+    """(label, '<title>: <text>; ...') per entry of a `settings_note`."""
+    return [(name, "; ".join(f"{t}: {v}" for t, v in items)) for name, items in settings]
+
+
+def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s",
+                    settings=None) -> str:
+    """The table, its caption and notes; `settings` (a `settings_note`) adds the settings."""
     head = ["Planner"]
     for d in DOMAINS:
         head += [f"{d.capitalize()}: {METRIC_TITLES[0]}", *METRIC_TITLES[1:], "n"]
@@ -230,15 +388,25 @@ def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s") -> 
             vals += _block(cells, row, d, paper)
         lines.append("| " + " | ".join(vals) + " |")
     caption = CAPTION + (" " + PAPER_NOTE if paper else "")
-    return ("**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n\n"
-            + "*Note:* " + PLAN_NOTES[plan_column] + "\n")
+    md = ("**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n\n"
+          + "*Note:* " + PLAN_NOTES[plan_column] + "\n")
+    if settings:
+        md += "\n*Settings:*\n\n" + "".join(f"- **{name}:** {text}\n"
+                                               for name, text in _settings_items(settings))
+    return md
+
+
+_LATEX_CHARS = {"\\": r"\textbackslash{}", "%": r"\%", "&": r"\&", "_": r"\_", "#": r"\#",
+                "$": r"\$", "{": r"\{", "}": r"\}", "~": r"\textasciitilde{}",
+                "^": r"\textasciicircum{}", "–": "--", "Ŵ": r"$\hat{W}_{\text{unknown}}$"}
 
 
 def _latex_escape(text: str) -> str:
-    return text.replace("%", r"\%").replace("&", r"\&").replace("_", r"\_")
+    return "".join(_LATEX_CHARS.get(char, char) for char in text)
 
 
-def render_latex(cells, paper: bool = False, plan_column: str = "plan_s") -> str:
+def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
+                 settings=None) -> str:
     k = len(METRICS) + 1  # columns per domain block, n included
     spec = "l" + "|".join(["r" * k] * len(DOMAINS))
     lines = [
@@ -253,7 +421,7 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s") -> str
                            for d in DOMAINS]) + r" \\",
         "".join(rf"\cmidrule(lr){{{2 + i * k}-{1 + (i + 1) * k}}}" for i in range(len(DOMAINS))),
         " & ".join([r"\textbf{Planner}"]
-                   + [_latex_escape(t) for t in METRIC_TITLES + ("$n$",)] * len(DOMAINS))
+                   + [*map(_latex_escape, METRIC_TITLES), "$n$"] * len(DOMAINS))
         + r" \\",
         r"\midrule",
     ]
@@ -268,7 +436,12 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s") -> str
         lines.append(" & ".join(vals) + r" \\")
     note = _latex_escape(PLAN_NOTES[plan_column])
     lines += [r"\bottomrule", r"\end{tabular}",
-              r"\par\smallskip{\footnotesize Note: " + note + "}", r"\end{table*}"]
+              r"\par\smallskip{\footnotesize Note: " + note + "}"]
+    if settings:
+        items = [rf"\textit{{{_latex_escape(name)}:}} {_latex_escape(text)}"
+                 for name, text in _settings_items(settings)]
+        lines.append(r"\par{\footnotesize Settings. " + r" \newline ".join(items) + "}")
+    lines.append(r"\end{table*}")
     return "\n".join(lines) + "\n"
 
 
@@ -335,27 +508,29 @@ def main(argv=None) -> int:
                              "latency; only in tables that record it)")
     args = parser.parse_args(argv)
     try:
-        cells = summarize(load_trials(args.dirs), backend=args.backend,
-                          plan_column=args.plan_column)
+        table = load_trials(args.dirs)
+        cells = summarize(table, backend=args.backend, plan_column=args.plan_column)
+        settings = settings_note(table, backend=args.backend)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else Path(args.dirs[0]) / "table1"
-    paths = write(cells, out, paper=args.paper, plan_column=args.plan_column)
-    print(render_markdown(cells, paper=args.paper, plan_column=args.plan_column))
+    paths = write(cells, out, paper=args.paper, plan_column=args.plan_column, settings=settings)
+    print(render_markdown(cells, paper=args.paper, plan_column=args.plan_column,
+                          settings=settings))
     print("wrote " + ", ".join(map(str, paths)))
     return 0
 
 
-def write(cells, out: Path, paper: bool = False,
-          plan_column: str = "plan_s") -> tuple[Path, Path, Path]:
-    """Write `<out>.md`, `<out>.tex` and `<out>.png` (parents created); returns the paths."""
+def write(cells, out: Path, paper: bool = False, plan_column: str = "plan_s",
+          settings=None) -> tuple[Path, Path, Path]:
+    """Write `<out>.md`, `<out>.tex` and `<out>.png` (parents created); returns the paths.
+    `settings` (a `settings_note`) adds the settings note to the .md and .tex."""
     md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    md_path.write_text(render_markdown(cells, paper=paper, plan_column=plan_column),
-                       encoding="utf-8")
-    tex_path.write_text(render_latex(cells, paper=paper, plan_column=plan_column),
-                        encoding="utf-8")
+    options = {"paper": paper, "plan_column": plan_column, "settings": settings}
+    md_path.write_text(render_markdown(cells, **options), encoding="utf-8")
+    tex_path.write_text(render_latex(cells, **options), encoding="utf-8")
     plot(cells, png_path, paper=paper)
     return md_path, tex_path, png_path
 

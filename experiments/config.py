@@ -12,7 +12,9 @@ builds the library dataclasses from the composed config, which validate the valu
     backend: (group)     the backend's settings, e.g. blindjax.sim.GeometricConfig
     contact: (group)     the localizer's settings, e.g. blindjax.contact.OracleConfig
     predictor: (group)   the predictor's settings, e.g. blindjax.occupancy.NoPredictorConfig
-    domain: (group)      a registered scene domain (blindjax.world.scenes)
+    domain: (group)      a scene domain's settings, e.g. blindjax.world.scenes.PipesConfig;
+                         `domain.preset=v1` starts from a named preset instead of the
+                         defaults, and a knob set explicitly overrides either
 
 Layout (Hydra's config-group pattern)::
 
@@ -94,9 +96,15 @@ LoopSchema = schema_of(LoopConfig, "LoopSchema", exclude=("cost",))
 PlannerSchema = schema_of(CostConfig, "PlannerSchema", rename={"planner": "name"})
 
 
-@dataclass
-class DomainSchema:
-    name: str = MISSING
+def domain_schema_of(cls, schema_name: str) -> type:
+    """The domain group's schema: `name`, `preset` and every knob of `cls`, each defaulting to
+    None ("the preset's or the dataclass's value"), so that a preset and explicit overrides
+    compose without restating the library's defaults."""
+    hints = typing.get_type_hints(cls)
+    fields = [("name", str, field(default=MISSING)), ("preset", Optional[str], field(default=None))]
+    fields += [(f.name, Optional[_schema_type(hints[f.name])], field(default=None))
+               for f in _config_fields(cls)]
+    return dataclasses.make_dataclass(schema_name, fields)
 
 
 @dataclass
@@ -120,7 +128,10 @@ def register_configs() -> None:
     registered backend, localizer and predictor."""
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
-    cs.store(group="domain", name="domain_schema", node=DomainSchema)
+    for name in scene_lib.domain_names():
+        cls = scene_lib.get_domain(name).config_class
+        cs.store(group="domain", name=f"{name}_schema",
+                 node=domain_schema_of(cls, f"{name.title()}DomainSchema"))
     cs.store(group="planner", name="planner_schema", node=PlannerSchema)
     for group, registry in STAGE_GROUPS.items():
         for name in registry.names():
@@ -147,8 +158,9 @@ class StageSpec:
 class RunSpec:
     """One job: `n_scenes` scenes of one domain, solved `batch_size` at a time.
 
-    devices: local devices the scenes of a batch are split across (None = all). loop: the
-    loop's settings with the planner's cost model in `loop.cost`.
+    devices: local devices the scenes of a batch are split across (None = all). domain: the
+    scene domain's name, domain_config its settings (e.g. `PipesConfig`). loop: the loop's
+    settings with the planner's cost model in `loop.cost`.
     """
 
     seed: int
@@ -157,6 +169,7 @@ class RunSpec:
     devices: int | None
     output_dir: str
     domain: str
+    domain_config: Any
     loop: LoopConfig
     backend: StageSpec
     contact: StageSpec
@@ -196,6 +209,21 @@ def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = N
         raise ValueError(f"config key {prefix}.{key}={e.value!r}: must be {e.need}") from e
 
 
+def _domain_config(node: DictConfig):
+    """The domain's settings: its preset (or defaults) with the knobs set in `node`."""
+    dom = scene_lib.get_domain(str(node.name))  # an unknown domain names the registered ones
+    base = dom.config_class() if node.preset is None else scene_lib.preset(dom.name, node.preset)
+    keys = {f.name for f in _config_fields(dom.config_class)}
+    unknown = sorted(set(node.keys()) - keys - {"name", "preset"})
+    if unknown:
+        raise ValueError(f"unknown config key domain.{unknown[0]} (known: {', '.join(sorted(keys))})")
+    values = {k: _plain(node[k]) for k in keys if node.get(k) is not None}
+    try:
+        return dataclasses.replace(base, **values)
+    except ConfigError as e:
+        raise ValueError(f"config key domain.{e.field}={e.value!r}: must be {e.need}") from e
+
+
 def _stage(group: str, node: DictConfig) -> StageSpec:
     entry = STAGE_GROUPS[group].get(str(node.name))
     return StageSpec(entry.name, _build(entry.config, node, group))
@@ -225,12 +253,12 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     _check(cfg.batch_size >= 1, "batch_size", cfg.batch_size, ">= 1")
     _check(cfg.devices is None or cfg.devices >= 1, "devices", cfg.devices,
            ">= 1 or null (every local device)")
-    scene_lib.get_domain(str(cfg.domain.name))  # an unknown domain names the registered ones
+    domain_config = _domain_config(cfg.domain)
     cost = _build(CostConfig, cfg.planner, "planner", rename={"planner": "name"})
     return RunSpec(
         seed=int(cfg.seed), n_scenes=int(cfg.n_scenes), batch_size=int(cfg.batch_size),
         devices=None if cfg.devices is None else int(cfg.devices), output_dir=cfg.output_dir,
-        domain=str(cfg.domain.name), loop=_build(LoopConfig, cfg.loop, "loop", cost=cost),
+        domain=str(cfg.domain.name), domain_config=domain_config, loop=_build(LoopConfig, cfg.loop, "loop", cost=cost),
         backend=_stage("backend", cfg.backend), contact=_stage("contact", cfg.contact),
         predictor=_stage("predictor", cfg.predictor))
 

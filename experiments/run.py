@@ -92,7 +92,8 @@ class Job:
         pending = list(indices)
         while pending:
             seeds = [scene_seed(self.spec.seed, i, attempt[i]) for i in pending]
-            batch = scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32))
+            batch = scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
+                                           self.spec.domain_config)
             ok = self._solvable(batch)
             still = []
             for j, i in enumerate(pending):
@@ -107,7 +108,8 @@ class Job:
                     still.append(i)
             pending = still
         seeds = [chosen[i] for i in indices]
-        return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32))
+        return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
+                                           self.spec.domain_config)
 
     def run_batch(self, indices: list[int], progress=None) -> list[dict]:
         t0 = time.perf_counter()

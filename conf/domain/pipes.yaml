@@ -1,6 +1,9 @@
 # Valve manipulation under a sink cabinet: 5-12 random pipe segments in the cabinet (paper Sec. V).
+# How constrained a scene is (corridor clearance, straight insertions, blockers, counts):
+# blindjax.world.scenes.PipesConfig; `domain.preset=v1` is the distribution of results before
+# those settings existed, and any knob (e.g. domain.clearance=0.02) overrides either.
 defaults:
-  - domain_schema
+  - pipes_schema
   - _self_
 
 name: pipes

@@ -16,6 +16,7 @@ from blindjax.loop import LoopConfig
 from blindjax.occupancy import NoPredictorConfig
 from blindjax.planning.costs import CostConfig
 from blindjax.sim import GeometricConfig
+from blindjax.world.scenes import PipesConfig, ShelfConfig, preset
 from experiments import config as C
 
 GROUP_OPTIONS = {
@@ -45,7 +46,7 @@ def test_defaults_are_the_library_dataclasses_defaults():
     spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
     assert spec == C.RunSpec(
         seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out", domain="pipes",
-        loop=LoopConfig(), backend=C.StageSpec("geometric", GeometricConfig()),
+        domain_config=PipesConfig(), loop=LoopConfig(), backend=C.StageSpec("geometric", GeometricConfig()),
         contact=C.StageSpec("oracle", OracleConfig()),
         predictor=C.StageSpec("none", NoPredictorConfig()))
     assert spec.planner == "chs" and spec.loop.cost == CostConfig(planner="chs")
@@ -82,6 +83,20 @@ def test_every_setting_has_one_home(section, cls):
             if not dataclasses.is_dataclass(f.default)}
     want.pop("planner", None)  # the planner's name is the option's `name`
     assert node == want
+
+
+def test_domain_settings_come_from_the_library_or_a_preset():
+    spec = C.to_spec(compose_conf(["domain=shelf"]), output_dir="o")
+    assert spec.domain == "shelf" and spec.domain_config == ShelfConfig()
+    v1 = C.to_spec(compose_conf(["domain.preset=v1"]), output_dir="o").domain_config
+    assert v1 == preset("pipes", "v1")
+    tight = C.to_spec(compose_conf(["domain.preset=v1", "domain.clearance=0.01"]),
+                      output_dir="o").domain_config
+    assert tight.clearance == 0.01 and tight.max_blockers == v1.max_blockers
+    with pytest.raises(ValueError, match="config key domain.clearance=-0.01: must be >= 0"):
+        C.to_spec(compose_conf(["domain.clearance=-0.01"]), output_dir="o")
+    with pytest.raises(ValueError, match="v2"):
+        C.to_spec(compose_conf(["domain.preset=v2"]), output_dir="o")
 
 
 def test_no_two_classes_share_a_name():
@@ -130,6 +145,7 @@ def test_typo_in_override_key_fails(override, key):
     ("n_scenes=1.5", "n_scenes", "could not be converted to Integer"),
     ("loop.capacity=big", "loop.capacity", "could not be converted to Integer"),
     ("planner.alpha=lots", "planner.alpha", "could not be converted to Float"),
+    ("domain.max_blockers=3.5", "domain.max_blockers", "could not be converted to Integer"),
 ])
 def test_wrong_type_in_override_fails(override, key, says):
     with pytest.raises(ConfigCompositionException) as info:

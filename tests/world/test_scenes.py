@@ -1,5 +1,8 @@
 """Scene domains checked against independent oracles: numpy signed distances, MuJoCo contacts
-and the flange site, MJX's model conversion."""
+and the flange site, MJX's model conversion; their settings against fingerprints of the scenes
+from before the settings existed."""
+
+import hashlib
 
 import jax
 import jax.numpy as jnp
@@ -9,6 +12,7 @@ import pytest
 from mujoco import mjx
 
 import blindjax.robot as R
+from blindjax.errors import ConfigError
 from blindjax.world import (
     BOX,
     CAPSULE,
@@ -23,12 +27,17 @@ from blindjax.world.scenes import (
     LABELS,
     ROLE,
     Domain,
+    PipesConfig,
+    ShelfConfig,
     common,
     domain_names,
+    generate,
     get_domain,
+    preset,
     register_domain,
     sample,
     sample_one,
+    sample_seeds,
 )
 
 ROBOT = R.ur10e()
@@ -117,7 +126,7 @@ def test_batched_pytree_fields(scenes):
     assert scenes.occupancy.shape == (n, x, y, z) and scenes.occupancy.dtype == jnp.bool_
     assert scenes.known_occupancy.shape == (n, x, y, z)
     assert scenes.q_start.shape == scenes.q_goal.shape == (n, 6)
-    assert scenes.primitives.kind.shape == (n, get_domain(scenes.domain).n_primitives)
+    assert scenes.primitives.kind.shape == (n, get_domain(scenes.domain).n_primitives())
     assert scenes.seeds.dtype == jnp.uint32 and scenes.seeds.shape == (n,)
     # vmap over scenes with the grid unmapped
     occupied = jax.vmap(lambda s: jnp.sum(s.occupancy), in_axes=(scenes.vmap_axes(),))(scenes)
@@ -129,6 +138,7 @@ def test_batched_pytree_fields(scenes):
 
 
 def test_pipe_counts_and_radii(pipes):
+    assert pipes.config == PipesConfig()
     for i in range(pipes.n):
         assert 5 <= _count(pipes, i, "pipe") <= 12
         valid = np.asarray(pipes.primitives.valid[i])
@@ -297,3 +307,115 @@ def test_mjcf_compiles_for_mjx(scenes):
     mjx.put_model(model)  # raises NotImplementedError for a cylinder-box (or other) pair
     with pytest.raises(IndexError):
         scenes.mjcf(scenes.n)
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings: validation, presets, reproducibility
+
+# sha256(packbits(occupancy) + q_start, q_goal, witness (float32) + primitives' kind, pose,
+# size, valid + label)[:16] of `sample_seeds(domain, [0, 1, 2])`, produced on the development
+# CPU (Intel Xeon, jax 0.10.2) by the code before the settings existed (commit 29a414e, run
+# from a worktree with PYTHONPATH pointing at it), with `_fingerprint` below.
+V1_FINGERPRINTS = {
+    "pipes": ("1bc41a993496cf18", "5c6353363b1022c3", "c28ac669931a9390"),
+    "shelf": ("8824a1088f6e5b0c", "16940f668f507e6e", "4eac137b2ecae4cf"),
+    "empty": ("adfd5974d9bed153", "1b9a443ac6a5bb0a", "13ca0d91b3b7fb5d"),
+}
+
+
+def _fingerprint(scenes, i):
+    h = hashlib.sha256()
+    h.update(np.packbits(np.asarray(scenes.occupancy[i])).tobytes())
+    for a in (scenes.q_start[i], scenes.q_goal[i], scenes.witness[i]):
+        h.update(np.asarray(a, np.float32).tobytes())
+    p = scenes.primitives
+    for a in (p.kind[i], p.pose[i], p.size[i], p.valid[i], scenes.label[i]):
+        h.update(np.asarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+def test_default_settings_are_the_v1_preset():
+    """Until the calibration changes the defaults; then this test goes and the fingerprint
+    test below keeps "v1" pinned."""
+    for name in ("pipes", "shelf", "empty"):
+        dom = get_domain(name)
+        assert dom.config_class() == preset(name, "v1")
+        assert hash(dom.config_class()) == hash(preset(name, "v1"))
+    assert get_domain("pipes").n_primitives(PipesConfig(max_pipes=7)) == \
+        get_domain("pipes").n_primitives() - 5
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="fingerprints of the CPU's floats")
+@pytest.mark.parametrize("name", ["pipes", "shelf", "empty"])
+def test_v1_scenes_are_bit_identical_to_before_the_settings(name):
+    scenes = sample_seeds(name, np.array([0, 1, 2], np.uint32), preset(name, "v1"))
+    assert tuple(_fingerprint(scenes, i) for i in range(3)) == V1_FINGERPRINTS[name]
+
+
+@pytest.mark.parametrize("cls, changes, field", [
+    (PipesConfig, {"clearance": -0.01}, "clearance"),
+    (PipesConfig, {"clearance": float("nan")}, "clearance"),
+    (PipesConfig, {"clearance": True}, "clearance"),
+    (PipesConfig, {"direct_probability": 1.5}, "direct_probability"),
+    (PipesConfig, {"direct_probability": -0.1}, "direct_probability"),
+    (PipesConfig, {"clearance_from_link": 7}, "clearance_from_link"),
+    (PipesConfig, {"min_pipes": 8, "max_pipes": 6}, "max_pipes"),
+    (PipesConfig, {"max_pipes": 2.5}, "max_pipes"),
+    (PipesConfig, {"radius_min": 0.04}, "radius_max"),
+    (PipesConfig, {"max_blockers": -1}, "max_blockers"),
+    (PipesConfig, {"blocker_points": 0}, "blocker_points"),
+    (PipesConfig, {"span_fraction": 2.0}, "span_fraction"),
+    (ShelfConfig, {"min_objects": 13}, "max_objects"),
+    (ShelfConfig, {"max_partitions": 0, "min_partitions": 0}, "max_partitions"),
+    (ShelfConfig, {"object_gap": -0.001}, "object_gap"),
+    (ShelfConfig, {"entry_offset": -0.1}, "entry_offset"),
+])
+def test_settings_reject_bad_values_naming_field_and_value(cls, changes, field):
+    with pytest.raises(ConfigError) as info:
+        cls(**changes)
+    assert isinstance(info.value, ValueError) and info.value.field == field
+    assert str(info.value).startswith(f"{field}={info.value.value!r}: must be")
+
+
+def test_settings_are_plain_hashable_values_of_their_domain():
+    cfg = PipesConfig(clearance=0, max_pipes=np.int64(9))
+    assert cfg.clearance == 0.0 and type(cfg.clearance) is float and type(cfg.max_pipes) is int
+    assert cfg == PipesConfig(clearance=0.0, max_pipes=9) and hash(cfg) == hash(
+        PipesConfig(clearance=0.0, max_pipes=9))
+    with pytest.raises(TypeError, match="PipesConfig, got ShelfConfig"):
+        sample_one("pipes", 0, ShelfConfig())
+    with pytest.raises(ValueError, match="no preset 'paper'; presets: v1"):
+        preset("pipes", "paper")
+
+
+def _witness_gap(scenes, i, first_link):
+    """float64 smallest gap between the obstacles and the witness spheres the generator keeps
+    clear (links >= first_link at the witness configurations and their midpoints)."""
+    spheres = np.asarray(generate.witness_spheres(ROBOT, jnp.asarray(scenes.witness[i]),
+                                                  first_link), np.float64)
+    p = scenes.primitives
+    obstacle = np.asarray(p.valid[i]) & (ROLE[np.asarray(scenes.label[i])] == common.OBSTACLE)
+    return min(np.min(_sdf_numpy(int(p.kind[i, j]), np.asarray(p.pose[i, j], np.float64),
+                                 np.asarray(p.size[i, j], np.float64), spheres[:, :3])
+                      - spheres[:, 3]) for j in np.flatnonzero(obstacle))
+
+
+def test_obstacles_keep_the_clearance_from_the_witness(scenes):
+    cfg = scenes.config
+    for i in range(scenes.n):
+        assert _witness_gap(scenes, i, cfg.clearance_from_link) > cfg.clearance - 1e-4
+
+
+def test_settings_reach_the_generator_and_regenerate(pipes):
+    cfg = PipesConfig(clearance=0.05, min_pipes=6, max_pipes=6, max_blockers=1)
+    seeds = np.asarray(pipes.seeds[:2])
+    scenes = sample_seeds("pipes", seeds, cfg)
+    assert scenes.config == cfg
+    assert scenes.primitives.kind.shape[1] == get_domain("pipes").n_primitives(cfg)
+    for i in range(scenes.n):
+        assert _count(scenes, i, "pipe") == 6
+        assert _witness_gap(scenes, i, 3) > 0.05 - 1e-4
+    assert not np.array_equal(np.asarray(scenes.occupancy), np.asarray(pipes.occupancy[:2]))
+    one = sample_one("pipes", int(seeds[1]), cfg)
+    for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(scenes.take(1))):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))

@@ -275,9 +275,11 @@ class Scenes:
       target_pos: (n, 3) flange position at q_goal; target_axis: (n, 3) flange z there (+x).
       witness: (n, M, 6) a collision-free joint path q_start -> q_goal (piecewise linear;
         every edge passes `edge_collision` on `occupancy`): the scene is solvable.
-      seeds: (n,) uint32; `sample_one(domain, seeds[i])` regenerates scene i.
+      seeds: (n,) uint32, the per-scene seeds.
       domain: static domain name; unknown_offset / unknown_shape: static (3,) int tuples, the
         unknown region = voxels offset .. offset + shape (each multiple of 8).
+      config: static, the domain's settings the scenes were drawn with (`Domain.config_class`);
+        `sample_one(domain, seeds[i], config)` regenerates scene i.
     """
 
     grid: VoxelGrid
@@ -294,6 +296,7 @@ class Scenes:
     domain: str = flax.struct.field(pytree_node=False)
     unknown_offset: tuple[int, int, int] = flax.struct.field(pytree_node=False)
     unknown_shape: tuple[int, int, int] = flax.struct.field(pytree_node=False)
+    config: Any = flax.struct.field(pytree_node=False, default=None)
 
     @property
     def n(self) -> int:
@@ -342,21 +345,24 @@ _BATCHED = ("primitives", "label", "occupancy", "known_occupancy", "q_start", "q
 
 @dataclasses.dataclass(frozen=True)
 class Domain:
-    """A scene family. `layout` and `populate` are traceable per-scene functions (vmapped).
+    """A scene family. `layout` and `populate` are traceable per-scene functions (vmapped);
+    `config` below is an instance of `config_class`, static under jit.
 
-    layout(key) -> dict with
+    layout(key, config) -> dict with
       waypoints (5, 3): flange positions start -> ... -> goal of the witness path (approach +x);
       family () int32: index into `generate.FAMILY_SEEDS` (IK branch, chosen by the domain);
       anything else the domain's populate needs.
-    populate(key, layout, witness_spheres (P, 4), clearance) -> (Primitives (n_variable,),
+    populate(key, layout, witness_spheres (P, 4), config) -> (Primitives (n_variable,),
       label (n_variable,) int32, ok () bool): the obstacles and target, keeping
-      `witness_spheres` clear by `clearance` metres. The pipeline adds
-      layout["direct_spheres"] (D, 4), the spheres along the straight joint path
-      q_start -> q_goal, so a domain can place obstacles that block it.
+      `witness_spheres` clear by `config.clearance` metres (n_variable = config.n_variable).
+      The pipeline adds layout["direct_spheres"] (D, 4), the spheres along the straight joint
+      path q_start -> q_goal, so a domain can place obstacles that block it.
+    config_class: the domain's settings (a frozen `settings.CorridorConfig` subclass: defaults
+      and validation of every knob that governs how constrained a scene is); presets: named
+      instances of it ("v1" = the distribution before the settings existed).
     The pipeline prepends `walls` and verifies everything on the voxel grid afterwards; with
     `require_blocked`, scenes whose straight joint path q_start -> q_goal meets no obstacle
-    are resampled (so the task is not solved by the first, straight-line plan). `counts`
-    documents the domain's obstacle count ranges; `clearance` (m) is kept around the witness.
+    are resampled (so the task is not solved by the first, straight-line plan).
     """
 
     name: str
@@ -364,16 +370,24 @@ class Domain:
     cabinet: Cabinet
     walls: Primitives
     wall_labels: np.ndarray
-    n_variable: int
-    layout: Callable[[jax.Array], dict[str, Any]]
+    layout: Callable[..., dict[str, Any]]
     populate: Callable[..., tuple[Primitives, jax.Array, jax.Array]]
-    counts: dict[str, tuple[int, ...]] = dataclasses.field(default_factory=dict)
-    clearance: float = 0.04
+    config_class: type
+    presets: dict[str, Any] = dataclasses.field(default_factory=dict)
     require_blocked: bool = True
 
-    @property
-    def n_primitives(self) -> int:
-        return int(self.walls.n) + self.n_variable
+    def config_of(self, config=None):
+        """`config` checked to be this domain's settings; None = the defaults."""
+        if config is None:
+            return self.config_class()
+        if not isinstance(config, self.config_class):
+            raise TypeError(f"domain {self.name!r} takes a {self.config_class.__name__}, got "
+                            f"{type(config).__name__}")
+        return config
+
+    def n_primitives(self, config=None) -> int:
+        """Primitives per scene (walls first) under `config` (None = the defaults)."""
+        return int(self.walls.n) + self.config_of(config).n_variable
 
     def grid(self) -> VoxelGrid:
         return self.cabinet.grid()
@@ -404,6 +418,15 @@ def get_domain(name) -> Domain:
         raise ValueError(f"unknown scene domain {name!r}; valid domains: "
                          f"{', '.join(domain_names())}")
     return _REGISTRY[name]
+
+
+def preset(domain: str, name: str):
+    """The named settings of `domain` (e.g. preset("pipes", "v1")); ValueError lists them."""
+    dom = get_domain(domain)
+    if name not in dom.presets:
+        raise ValueError(f"domain {domain!r} has no preset {name!r}; presets: "
+                         f"{', '.join(sorted(dom.presets))}")
+    return dom.presets[name]
 
 
 # --------------------------------------------------------------------------------------------

@@ -1,12 +1,12 @@
 """The batched scene pipeline shared by every domain, and the public `sample` / `sample_one`.
 
-Per scene (vmapped; one jit per domain and batch size):
-  1. `domain.layout(key)`: target, start and the witness polyline (flange positions).
+Per scene (vmapped; one jit per domain, settings and batch size):
+  1. `domain.layout(key, config)`: target, start and the witness polyline (flange positions).
   2. IK along the polyline: the goal from the domain's branch seed (`FAMILY_SEEDS`), then
      warm-started damped least squares back to the start (`ik_candidates`, ~3 cm steps). The
      result is the witness path q_start -> q_goal, continuous and on one IK branch.
-  3. `domain.populate(key, layout, spheres, clearance)`: obstacles and target; candidates
-     within `domain.clearance` of the witness path's spheres or overlapping each other are
+  3. `domain.populate(key, layout, spheres, config)`: obstacles and target; candidates
+     within `config.clearance` of the witness path's spheres or overlapping each other are
      rejected. Domains place a few candidates across the straight joint path on purpose.
   4. Rasterization, equal to `rasterize(grid, walls + obstacles)`: the walls once per domain,
      the obstacles over a window around the cabinet.
@@ -15,7 +15,8 @@ Per scene (vmapped; one jit per domain and batch size):
      path q_start -> q_goal must run into an obstacle (so the task is not solved by the first,
      straight plan).
 A scene that fails a check is regenerated from (seed, attempt + 1); scene i depends only on
-seeds[i], so `sample_one(domain, seeds[i])` equals index i of any batch.
+seeds[i] and the domain's settings `config` (`Domain.config_class`, None = its defaults), so
+`sample_one(domain, seeds[i], config)` equals index i of any batch.
 """
 
 from __future__ import annotations
@@ -107,7 +108,8 @@ def ik_chain(robot, points: jax.Array, seed: jax.Array):
 def witness_spheres(robot, q: jax.Array, first_link: int = 3) -> jax.Array:
     """(P, 4) collision spheres of links >= first_link at the witness configurations and their
     midpoints. The base, shoulder and upper arm (links 0-2) stay in front of the cabinet
-    (the elbow is at x < 0.45 m), so obstacle placement only needs the forearm and wrists."""
+    (the elbow is at x < 0.45 m), so by default (first_link 3, `clearance_from_link`) obstacle
+    placement only keeps the forearm and wrists clear."""
     mid = 0.5 * (q[1:] + q[:-1])
     s = robot_lib.link_spheres(robot, jnp.concatenate([q, mid]))
     keep = np.flatnonzero(np.asarray(robot.sphere_link) >= first_link)
@@ -171,7 +173,7 @@ def _rasterizer(domain: common.Domain):
     return raster
 
 
-def _generate(domain: common.Domain, lever: np.ndarray, raster, wall_df: np.ndarray,
+def _generate(domain: common.Domain, config, lever: np.ndarray, raster, wall_df: np.ndarray,
               seeds: jax.Array, attempts: jax.Array, verify_batch: int, verify: bool = True):
     robot = robot_lib.ur10e()
     grid = domain.grid()
@@ -185,19 +187,19 @@ def _generate(domain: common.Domain, lever: np.ndarray, raster, wall_df: np.ndar
     def build(seed, attempt):
         key = jax.random.fold_in(jax.random.key(seed), attempt)
         k_layout, k_populate = jax.random.split(key)
-        layout = domain.layout(k_layout)
+        layout = domain.layout(k_layout, config)
         q_seed = family_seeds[layout["family"]]
         points = polyline_points(layout["waypoints"], N_WAYPOINTS)
         q, eps, eas = ik_chain(robot, points, q_seed)
         ok = _chain_ok(robot, q, eps, eas, q_seed, lever)
-        # links 0-2 must stay in front of the cabinet (witness_spheres leaves them out)
+        # links 0-2 must stay in front of the cabinet (witness_spheres leaves them out by default)
         upper = robot_lib.link_spheres(robot, q)[:, np.asarray(robot.sphere_link) < 3]
-        ok &= jnp.all(upper[..., 0] + upper[..., 3] < front - domain.clearance)
+        ok &= jnp.all(upper[..., 0] + upper[..., 3] < front - config.clearance)
         t = jnp.linspace(0.0, 1.0, DIRECT_SAMPLES)[:, None]
         straight = robot_lib.link_spheres(robot, (1.0 - t) * q[0] + t * q[-1])
         layout = {**layout, "direct_spheres": straight.reshape(-1, 4)}
-        var, var_label, ok_pop = domain.populate(k_populate, layout, witness_spheres(robot, q),
-                                                 domain.clearance)
+        spheres = witness_spheres(robot, q, config.clearance_from_link)
+        var, var_label, ok_pop = domain.populate(k_populate, layout, spheres, config)
         prims = common.cat(walls, var)
         label = jnp.concatenate([wall_labels, var_label])
         occ, in_window = raster(var)
@@ -218,16 +220,17 @@ def _generate(domain: common.Domain, lever: np.ndarray, raster, wall_df: np.ndar
 
 
 @functools.cache
-def _compiled(name: str, domain_id: int, verify_batch: int, verify: bool = True):
+def _compiled(name: str, domain_id: int, config, verify_batch: int, verify: bool = True):
     domain = common.get_domain(name)
     lever = lever_arms(robot_lib.ur10e())
     grid = domain.grid()
     wall_df = np.asarray(distance_field(grid, rasterize(grid, domain.walls)))
-    return jax.jit(functools.partial(_generate, domain, lever, _rasterizer(domain), wall_df,
-                                     verify_batch=verify_batch, verify=verify))
+    return jax.jit(functools.partial(_generate, domain, config, lever, _rasterizer(domain),
+                                     wall_df, verify_batch=verify_batch, verify=verify))
 
 
-def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0) -> dict[str, float]:
+def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0,
+              config=None) -> dict[str, float]:
     """Timings on the current JAX device (seconds, rates per second), after compilation.
 
     geometry_per_s: attempts/s of layout + IK chain + obstacle placement + rasterization;
@@ -235,12 +238,13 @@ def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0) -> dict[
     scenes_per_s: accepted scenes/s of `sample` (retries included); acceptance: their ratio.
     """
     dom = common.get_domain(domain)
+    config = dom.config_of(config)
     bs = int(batch_size)
     seeds = jnp.arange(seed, seed + bs, dtype=jnp.uint32)
     attempts = jnp.zeros(bs, jnp.int32)
     out = {}
     for key, verify in (("geometry", False), ("attempts", True)):
-        fn = _compiled(dom.name, id(dom), _verify_batch(bs), verify)
+        fn = _compiled(dom.name, id(dom), config, _verify_batch(bs), verify)
         t0 = time.perf_counter()
         jax.block_until_ready(fn(seeds, attempts))
         out[f"compile_{key}_s"] = time.perf_counter() - t0
@@ -251,7 +255,8 @@ def benchmark(domain: str, n: int, batch_size: int = 64, seed: int = 0) -> dict[
         jax.block_until_ready(res)
         out[f"{key}_per_s"] = reps * bs / (time.perf_counter() - t0)
     stats: dict = {}
-    sample_seeds(domain, np.arange(seed + 10**6, seed + 10**6 + n), batch_size=bs, stats=stats)
+    sample_seeds(domain, np.arange(seed + 10**6, seed + 10**6 + n), config, batch_size=bs,
+                 stats=stats)
     out["scenes_per_s"] = n / stats["seconds"]
     out["acceptance"] = n / stats["attempts"]
     return out
@@ -313,14 +318,17 @@ def _seeds_from_key(key, n: int) -> np.ndarray:
     return np.asarray(bits, np.uint32)
 
 
-def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attempts: int = 32,
-                 verbose: bool = False, stats: dict | None = None) -> common.Scenes:
+def sample_seeds(domain: str, seeds, config=None, *, batch_size: int | None = None,
+                 max_attempts: int = 32, verbose: bool = False,
+                 stats: dict | None = None) -> common.Scenes:
     """Scenes for explicit per-scene seeds (n,) uint32 (what `sample` draws from its key).
 
+    config: the domain's settings (`get_domain(domain).config_class`), None = its defaults.
     `stats`, if a dict, receives "attempts" (generated candidates, retries included) and
     "seconds". RuntimeError if a seed yields no valid scene in `max_attempts` attempts.
     """
     dom = common.get_domain(domain)
+    config = dom.config_of(config)
     seeds = np.asarray(seeds)
     if seeds.ndim != 1 or seeds.size < 1:
         raise ValueError(f"seeds must be a non-empty 1-D array, got shape {seeds.shape}")
@@ -330,7 +338,7 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
     seeds = seeds.astype(np.uint32)
     n = len(seeds)
     bs = call_size(n, batch_size)
-    fn = _compiled(dom.name, id(dom), _verify_batch(bs))
+    fn = _compiled(dom.name, id(dom), config, _verify_batch(bs))
     next_attempt = np.zeros(n, np.int64)
     done = np.zeros(n, bool)
     results: dict[str, np.ndarray] = {}
@@ -385,7 +393,7 @@ def sample_seeds(domain: str, seeds, *, batch_size: int | None = None, max_attem
         stats.update(attempts=tries, seconds=dt)
     if verbose:
         print(f"{dom.name}: {n} scenes from {tries} attempts in {dt:.2f} s")
-    return _assemble(dom, seeds, results)
+    return _assemble(dom, config, seeds, results)
 
 
 def _place_rows(acc, value, dst, src, n: int):
@@ -405,7 +413,7 @@ def _scatter_rows(acc, value, dst, src):
     return acc.at[dst].set(value[src], mode="drop")
 
 
-def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:
+def _assemble(dom: common.Domain, config, seeds: np.ndarray, r: dict) -> common.Scenes:
     grid = dom.grid()
     cab = dom.cabinet
     occ = r["occ"]
@@ -429,25 +437,31 @@ def _assemble(dom: common.Domain, seeds: np.ndarray, r: dict) -> common.Scenes:
         domain=dom.name,
         unknown_offset=tuple(int(v) for v in cab.unknown_offset),
         unknown_shape=tuple(int(v) for v in cab.unknown_shape),
+        config=config,
     )
 
 
-def sample(domain: str, key, n: int, *, batch_size: int | None = None) -> common.Scenes:
+def sample(domain: str, key, n: int, config=None, *,
+           batch_size: int | None = None) -> common.Scenes:
     """n scenes of `domain` ("pipes", "shelf", ... see `domain_names()`) from a PRNG key.
 
-    The same key gives the same scenes. Scene i is generated from `seeds[i]` alone
-    (`sample_one(domain, scenes.seeds[i])` reproduces it). `batch_size` scenes are generated
-    per jitted call (one compilation per domain and batch size; None = `default_batch_size()`).
+    config: the domain's settings (e.g. `PipesConfig(clearance=0.02)` or
+    `preset("pipes", "v1")`), None = its defaults. The same key and settings give the same
+    scenes. Scene i is generated from `seeds[i]` and the settings alone
+    (`sample_one(domain, scenes.seeds[i], config)` reproduces it). `batch_size` scenes are
+    generated per jitted call (one compilation per domain, settings and batch size; None =
+    `default_batch_size()`).
     """
-    common.get_domain(domain)
+    common.get_domain(domain).config_of(config)
     n = _check_n(n)
-    return sample_seeds(domain, _seeds_from_key(key, n), batch_size=batch_size)
+    return sample_seeds(domain, _seeds_from_key(key, n), config, batch_size=batch_size)
 
 
-def sample_one(domain: str, seed: int) -> common.Scenes:
-    """The scene of `domain` with per-scene seed `seed` (a batch of n = 1)."""
-    common.get_domain(domain)
+def sample_one(domain: str, seed: int, config=None) -> common.Scenes:
+    """The scene of `domain` with per-scene seed `seed` and settings `config` (None = the
+    defaults), a batch of n = 1."""
+    common.get_domain(domain).config_of(config)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not (
             0 <= int(seed) < 2**32):
         raise ValueError(f"seed must be an integer in [0, 2**32), got {seed!r}")
-    return sample_seeds(domain, np.array([int(seed)], np.uint32))
+    return sample_seeds(domain, np.array([int(seed)], np.uint32), config)

@@ -7,24 +7,23 @@ counter top); a face frame narrows the opening to 0.74 x 0.58 m. Pipes are capsu
 slight slope, the others are vertical (full height or drains from the top), angled (back wall to
 a side wall or the floor) or partial (stubs from the back or a side wall). The valve is a stub
 and a hand wheel (cylinder) on the back wall; q_goal puts the flange `goal_standoff` in front of
-the wheel.
+the wheel. `PipesConfig` holds the knobs of how constrained a scene is; `PRESETS` names them.
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 
+from blindjax.errors import config_error
 from blindjax.world import CAPSULE, CYLINDER
 from blindjax.world.scenes import common
 from blindjax.world.scenes.generate import family_index
+from blindjax.world.scenes.settings import CorridorConfig, at_least, between, ordered
 
 CAB = common.CABINET
-MAX_PIPES, MIN_PIPES = 12, 5
-RADIUS = (0.01, 0.03)
-SPAN_FRACTION = 0.6
-N_SPAN_CANDIDATES, N_OTHER_CANDIDATES = 40, 32
-N_BLOCKER_POINTS, MAX_BLOCKERS = 8, 2   # pipes placed across the straight start-goal path
 
 (_XW0, _YW0, _ZW0), (_XW1, _YW1, _ZW1) = CAB.wall_centres       # wall mid-planes
 (_XF0, _YF0, _ZF0), (_XF1, _YF1, _ZF1) = CAB.faces              # interior faces
@@ -33,6 +32,59 @@ Z_ABOVE = (-0.46, -0.24)   # flange heights for wrist 1 above the flange (band f
 Z_BELOW = (-0.32, -0.10)   # ... for wrist 1 below
 Z_SPLIT = -0.28
 Y_RANGE = (-0.26, 0.26)
+
+
+@dataclasses.dataclass(frozen=True)
+class PipesConfig(CorridorConfig):
+    """How constrained a pipes scene is (`CorridorConfig` has the corridor and entry knobs).
+
+    min_pipes, max_pipes: pipe segments per scene (paper: 5-12); span_fraction of them span
+      the cabinet wall to wall. radius_min, radius_max: pipe radius (m).
+    max_blockers: at most this many pipes are placed across the straight q_start -> q_goal
+      path, from 5 candidates at each of its blocker_points points farthest from the witness.
+    pipe_gap, target_gap: metres a pipe keeps from the other pipes and from the valve.
+    span_candidates, other_candidates: candidates drawn per scene; the first that pass the
+      checks are taken, so tighter settings may need more to fill the pipe count.
+    """
+
+    min_pipes: int = 5
+    max_pipes: int = 12
+    span_fraction: float = 0.6
+    radius_min: float = 0.01
+    radius_max: float = 0.03
+    max_blockers: int = 2
+    blocker_points: int = 8
+    pipe_gap: float = 0.005
+    target_gap: float = 0.01
+    span_candidates: int = 40
+    other_candidates: int = 32
+
+    def __post_init__(self):
+        super().__post_init__()
+        at_least(self, "min_pipes", 0)
+        at_least(self, "max_pipes", 1)
+        ordered(self, "min_pipes", "max_pipes")
+        between(self, "span_fraction", 0.0, 1.0)
+        if not self.radius_min > 0:
+            raise config_error("radius_min", self.radius_min, "> 0")
+        ordered(self, "radius_min", "radius_max")
+        for name in ("max_blockers", "pipe_gap", "target_gap"):
+            at_least(self, name, 0)
+        for name in ("blocker_points", "span_candidates", "other_candidates"):
+            at_least(self, name, 1)
+
+    @property
+    def n_variable(self) -> int:
+        return self.max_pipes + 2          # the pipes, the valve's stub and wheel
+
+
+@dataclasses.dataclass(frozen=True)
+class EmptyConfig(CorridorConfig):
+    """The "empty" domain: the pipes layout (corridor and entry knobs) without obstacles."""
+
+    @property
+    def n_variable(self) -> int:
+        return 2
 
 
 def _u(key, shape=(), lo=0.0, hi=1.0):
@@ -59,14 +111,14 @@ def valve(y, z, wheel_radius):
 
 
 def cabinet_layout(key, target_y, target_z, target_front_x, wrist_above, x_start,
-                   direct_probability=0.35, z_range=None):
+                   config: CorridorConfig, z_range=None):
     """Witness polyline: start -> in front of the entry point -> insert to depth x_v -> shift to
     the target's line -> goal, all with the approach axis +x.
 
-    The entry point is at least 12 cm from the target's line (except with probability
-    `direct_probability`, a straight insertion); the start is anywhere in front of the opening,
-    so the straight joint path q_start -> q_goal crosses the cabinet where obstacles may block
-    it while the witness stays clear.
+    The entry point is at least `config.entry_offset` from the target's line (except with
+    probability `config.direct_probability`, a straight insertion); the start is anywhere in
+    front of the opening, so the straight joint path q_start -> q_goal crosses the cabinet
+    where obstacles may block it while the witness stays clear.
     """
     ks = jax.random.split(key, 8)
     x_goal = target_front_x - CAB.goal_standoff
@@ -74,9 +126,9 @@ def cabinet_layout(key, target_y, target_z, target_front_x, wrist_above, x_start
     hi = jnp.where(wrist_above, Z_ABOVE[1], Z_BELOW[1]) if z_range is None else z_range[1]
     cand = jnp.stack([_u(ks[0], (16,), *Y_RANGE), _u(ks[1], (16,), 0.0, 1.0) * (hi - lo) + lo],
                      -1)
-    far = jnp.linalg.norm(cand - jnp.stack([target_y, target_z]), axis=-1) > 0.12
+    far = jnp.linalg.norm(cand - jnp.stack([target_y, target_z]), axis=-1) > config.entry_offset
     entry = cand[jnp.argmax(far)]
-    direct = jax.random.bernoulli(ks[2], direct_probability) | ~far.any()
+    direct = jax.random.bernoulli(ks[2], config.direct_probability) | ~far.any()
     y_e = jnp.where(direct, target_y, entry[0])
     z_e = jnp.where(direct, target_z, entry[1])
     y_s = _u(ks[3], (), *Y_RANGE)
@@ -89,20 +141,20 @@ def cabinet_layout(key, target_y, target_z, target_front_x, wrist_above, x_start
     return {"waypoints": waypoints, "family": family_index(target_y, wrist_above)}
 
 
-def layout(key):
+def layout(key, config: CorridorConfig):
     ks = jax.random.split(key, 4)
     y = _u(ks[0], (), *Y_RANGE)
     z = _u(ks[1], (), Z_ABOVE[0], Z_BELOW[1])
     wheel_radius = _u(ks[2], (), 0.03, 0.04)
     prims, front = valve(y, z, wheel_radius)
-    out = cabinet_layout(ks[3], y, z, front, z < Z_SPLIT, _OPEN_LO[0] - CAB.start_setback)
+    out = cabinet_layout(ks[3], y, z, front, z < Z_SPLIT, _OPEN_LO[0] - CAB.start_setback, config)
     out["target_prims"] = prims
     return out
 
 
-def _span_pipes(key, k):
+def _span_pipes(key, k, radius):
     ks = jax.random.split(key, 5)
-    r = _u(ks[0], (k,), *RADIUS)
+    r = _u(ks[0], (k,), *radius)
     x = _u(ks[1], (k,), _XF0 + 0.02, _XF1 - 0.02)
     z = _u(ks[2], (k,), _ZF0 + 0.035, _ZF1 - 0.035)
     dz = _u(ks[3], (k,), -0.03, 0.03)
@@ -112,10 +164,10 @@ def _span_pipes(key, k):
     return p0, p1, r
 
 
-def _other_pipes(key, k):
+def _other_pipes(key, k, radius):
     """Vertical (full height or drain from the top), angled, partial (from back or side)."""
     ks = jax.random.split(key, 12)
-    r = _u(ks[0], (k,), *RADIUS)
+    r = _u(ks[0], (k,), *radius)
     kind = jax.random.randint(ks[1], (k,), 0, 4)
     x = _u(ks[2], (k,), _XF0 + 0.04, _XF1 - 0.04)
     y = _u(ks[3], (k,), _YF0 + 0.04, _YF1 - 0.04)
@@ -144,7 +196,7 @@ def _other_pipes(key, k):
     return common.choose(kind, [v0, a0, b0, c0]), common.choose(kind, [v1, a1, b1, c1]), r
 
 
-def _blockers(key, direct_spheres, witness_spheres, n_points):
+def _blockers(key, direct_spheres, witness_spheres, n_points, radius):
     """Candidate pipes through the points of the straight q_start -> q_goal path that lie in
     the cabinet farthest from the witness path: for each point a span pipe, a full-height
     vertical pipe, a drain from the top, a stub from the nearer side wall and one from the back
@@ -157,7 +209,7 @@ def _blockers(key, direct_spheres, witness_spheres, n_points):
     gap = jnp.min(d - witness_spheres[None, :, 3], axis=1)
     _, idx = jax.lax.top_k(jnp.where(inside, gap, -jnp.inf), n_points)
     p = c[idx] + _u(ks[0], (n_points, 3), -0.01, 0.01)
-    r = _u(ks[1], (5 * n_points,), *RADIUS)
+    r = _u(ks[1], (5 * n_points,), *radius)
     x, y, z = p[:, 0], p[:, 1], p[:, 2]
     k = n_points
     side = jnp.where(y < 0.0, _YW0, _YW1)
@@ -179,57 +231,74 @@ def _blockers(key, direct_spheres, witness_spheres, n_points):
     return p0, p1, r, group, valid
 
 
-def populate(key, layout, spheres, clearance=0.04):
+def populate(key, layout, spheres, config: PipesConfig):
+    cfg = config
     ks = jax.random.split(key, 5)
-    n = jax.random.randint(ks[0], (), MIN_PIPES, MAX_PIPES + 1)
-    n_span = jnp.round(SPAN_FRACTION * n).astype(jnp.int32)
+    n = jax.random.randint(ks[0], (), cfg.min_pipes, cfg.max_pipes + 1)
+    n_span = jnp.round(cfg.span_fraction * n).astype(jnp.int32)
     quota = jnp.stack([n_span, n - n_span])
     target = layout["target_prims"]
+    radius = (cfg.radius_min, cfg.radius_max)
+    n_span_c, n_other_c = cfg.span_candidates, cfg.other_candidates
 
-    # candidates: first the pipes across the straight start-goal path (at most MAX_BLOCKERS
+    # candidates: first the pipes across the straight start-goal path (at most max_blockers
     # are taken), then span pipes and others shuffled together
     b0, b1, br, bg, bvalid = _blockers(ks[4], layout["direct_spheres"], spheres,
-                                       N_BLOCKER_POINTS)
-    s0, s1, sr = _span_pipes(ks[1], N_SPAN_CANDIDATES)
-    o0, o1, orad = _other_pipes(ks[2], N_OTHER_CANDIDATES)
-    order = jax.random.permutation(ks[3], N_SPAN_CANDIDATES + N_OTHER_CANDIDATES)
+                                       cfg.blocker_points, radius)
+    s0, s1, sr = _span_pipes(ks[1], n_span_c, radius)
+    o0, o1, orad = _other_pipes(ks[2], n_other_c, radius)
+    order = jax.random.permutation(ks[3], n_span_c + n_other_c)
     p0 = jnp.concatenate([b0, jnp.concatenate([s0, o0])[order]])
     p1 = jnp.concatenate([b1, jnp.concatenate([s1, o1])[order]])
     r = jnp.concatenate([br, jnp.concatenate([sr, orad])[order]])
-    group = jnp.concatenate([bg, jnp.concatenate([jnp.zeros(N_SPAN_CANDIDATES, jnp.int32),
-                                                  jnp.ones(N_OTHER_CANDIDATES, jnp.int32)])[order]])
+    group = jnp.concatenate([bg, jnp.concatenate([jnp.zeros(n_span_c, jnp.int32),
+                                                  jnp.ones(n_other_c, jnp.int32)])[order]])
     k = r.shape[0]
     cands = common.segments(CAPSULE, p0, p1, r)
     length_ok = jnp.linalg.norm(p1 - p0, axis=-1) > 0.08
-    ok = (common.clearance(cands, spheres) > clearance) & length_ok
+    ok = (common.clearance(cands, spheres) > cfg.clearance) & length_ok
     ok &= jnp.concatenate([bvalid, jnp.ones(k - bvalid.shape[0], bool)])
     pipes, _, counts = common.select(
-        cands, jnp.full((k,), common.PIPE, jnp.int32), ok, group, quota, MAX_PIPES,
-        fixed=target, gap_fixed=0.01, gap_accepted=0.005,
-        capped=jnp.arange(k) < bvalid.shape[0], cap=MAX_BLOCKERS)
+        cands, jnp.full((k,), common.PIPE, jnp.int32), ok, group, quota, cfg.max_pipes,
+        fixed=target, gap_fixed=cfg.target_gap, gap_accepted=cfg.pipe_gap,
+        capped=jnp.arange(k) < bvalid.shape[0], cap=cfg.max_blockers)
     prims = common.cat(pipes, target)
-    label = jnp.concatenate([jnp.full((MAX_PIPES,), common.PIPE, jnp.int32),
+    label = jnp.concatenate([jnp.full((cfg.max_pipes,), common.PIPE, jnp.int32),
                              jnp.full((target.n,), common.VALVE, jnp.int32)])
     return prims, label, jnp.all(counts == quota)
 
 
-def populate_empty(key, layout, spheres, clearance=0.04):
-    del key, spheres, clearance
+def populate_empty(key, layout, spheres, config: EmptyConfig):
+    del key, spheres, config
     target = layout["target_prims"]
     return target, jnp.full((target.n,), common.VALVE, jnp.int32), jnp.bool_(True)
 
 
 _walls, _wall_labels = common.cabinet_walls(CAB, face_frame=True, counter=True)
 
+# Named settings. "v1": the distribution before the settings existed (commit 29a414e), spelled
+# out so that it stays put when the defaults change. Add a preset (e.g. a calibrated "paper")
+# as one more entry.
+PRESETS = {
+    "v1": PipesConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.35,
+                      entry_offset=0.12, min_pipes=5, max_pipes=12, span_fraction=0.6,
+                      radius_min=0.01, radius_max=0.03, max_blockers=2, blocker_points=8,
+                      pipe_gap=0.005, target_gap=0.01, span_candidates=40, other_candidates=32),
+}
+EMPTY_PRESETS = {
+    "v1": EmptyConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.35,
+                      entry_offset=0.12),
+}
+
 PIPES = common.register_domain(common.Domain(
     name="pipes",
     description="valve under a sink cabinet behind 5-12 pipes (radius 1-3 cm)",
-    cabinet=CAB, walls=_walls, wall_labels=_wall_labels, n_variable=MAX_PIPES + 2,
-    layout=layout, populate=populate, counts={"pipe": (MIN_PIPES, MAX_PIPES)}))
+    cabinet=CAB, walls=_walls, wall_labels=_wall_labels, layout=layout, populate=populate,
+    config_class=PipesConfig, presets=PRESETS))
 
 EMPTY = common.register_domain(common.Domain(
     name="empty",
     description="the sink cabinet with only the valve (a trivial domain for fast tests)",
-    cabinet=CAB, walls=_walls, wall_labels=_wall_labels, n_variable=2,
-    layout=layout, populate=populate_empty, counts={"pipe": (0, 0)}, require_blocked=False))
+    cabinet=CAB, walls=_walls, wall_labels=_wall_labels, layout=layout, populate=populate_empty,
+    config_class=EmptyConfig, presets=EMPTY_PRESETS, require_blocked=False))
 

@@ -6,10 +6,13 @@ partial depth and height) and horizontal boards (full or partial width and depth
 on the floor or on a horizontal board: books (upright, leaning or lying), boxes, bottles
 (capsules, upright or lying) and cans (cylinders). The target (an upright box or can, 12-22 cm
 tall) stands at the back, on the floor or on a board; q_goal puts the flange `goal_standoff` in front
-of it, 11 cm above its support.
+of it, 11 cm above its support. `ShelfConfig` holds the knobs of how constrained a scene is;
+`PRESETS` names them.
 """
 
 from __future__ import annotations
+
+import dataclasses
 
 import jax
 import jax.numpy as jnp
@@ -17,12 +20,9 @@ import jax.numpy as jnp
 from blindjax.world import CAPSULE, CYLINDER
 from blindjax.world.scenes import common
 from blindjax.world.scenes.pipes import Y_RANGE, cabinet_layout
+from blindjax.world.scenes.settings import CorridorConfig, at_least, ordered
 
 CAB = common.CABINET
-MAX_PARTITIONS, MIN_PARTITIONS = 4, 1
-MAX_OBJECTS, MIN_OBJECTS = 12, 6
-N_PARTITION_CANDIDATES, N_OBJECT_CANDIDATES = 48, 96
-N_BLOCKER_POINTS, MAX_BLOCKERS = 8, 2   # objects placed under the straight start-goal path
 FLANGE_HEIGHT = 0.11          # above the target's support
 BOARD_TOP = (-0.40, -0.33)    # a board holding the target (the arm's band must fit above it)
 Z_ABOVE = (-0.49, -0.21)      # flange heights with wrist 1 above the flange
@@ -34,6 +34,49 @@ _OPEN_LO, _OPEN_HI = common.opening(CAB, face_frame=False)
 _X_FRONT = CAB.lo[0]
 
 
+@dataclasses.dataclass(frozen=True)
+class ShelfConfig(CorridorConfig):
+    """How constrained a shelf scene is (`CorridorConfig` has the corridor and entry knobs;
+    direct_probability defaults to 0.25 here).
+
+    min_partitions, max_partitions: boards per scene (paper: 1-4), the board holding the
+      target included. min_objects, max_objects: household objects (paper: 6-12).
+    max_blockers: at most this many objects are placed under the straight q_start -> q_goal
+      path, from 2 candidates at each of its blocker_points points farthest from the witness.
+    partition_gap: metres a partition keeps from the target; object_gap: an object from the
+      target, the partitions and the other objects.
+    partition_candidates, object_candidates: candidates drawn per scene; the first that pass
+      the checks are taken, so tighter settings may need more to fill the counts.
+    """
+
+    direct_probability: float = 0.25
+    min_partitions: int = 1
+    max_partitions: int = 4
+    min_objects: int = 6
+    max_objects: int = 12
+    max_blockers: int = 2
+    blocker_points: int = 8
+    partition_gap: float = 0.005
+    object_gap: float = 0.002
+    partition_candidates: int = 48
+    object_candidates: int = 96
+
+    def __post_init__(self):
+        super().__post_init__()
+        for lo, hi in (("min_partitions", "max_partitions"), ("min_objects", "max_objects")):
+            at_least(self, lo, 0)
+            at_least(self, hi, 1)
+            ordered(self, lo, hi)
+        for name in ("max_blockers", "partition_gap", "object_gap"):
+            at_least(self, name, 0)
+        for name in ("blocker_points", "partition_candidates", "object_candidates"):
+            at_least(self, name, 1)
+
+    @property
+    def n_variable(self) -> int:
+        return 1 + self.max_partitions + self.max_objects + 1  # board, partitions, objects, target
+
+
 def _u(key, shape=(), lo=0.0, hi=1.0):
     return jax.random.uniform(key, shape, minval=lo, maxval=hi)
 
@@ -43,7 +86,7 @@ def _slab(lo, hi, valid=True):
     return common.boxes(0.5 * (lo + hi), jnp.eye(3), 0.5 * (hi - lo), valid)
 
 
-def layout(key):
+def layout(key, config: ShelfConfig):
     ks = jax.random.split(key, 9)
     is_box = jax.random.bernoulli(ks[0], 0.5)
     a = _u(ks[1], (), 0.03, 0.045)
@@ -67,8 +110,7 @@ def layout(key):
     z_lo = z_goal
     z_hi = jnp.where(on_board, z_goal, Z_ABOVE[1])
     out = cabinet_layout(ks[8], y, z_goal, xc - a, jnp.bool_(True),
-                         _OPEN_LO[0] - CAB.start_setback, direct_probability=0.25,
-                         z_range=(z_lo, z_hi))
+                         _OPEN_LO[0] - CAB.start_setback, config, z_range=(z_lo, z_hi))
     out.update(target_prims=target, board=board)
     return out
 
@@ -166,34 +208,37 @@ def _inside(prims):
             & jnp.all(hi <= jnp.array([_XF1, _YF1, _ZF1]) + 1e-4, axis=-1))
 
 
-def populate(key, layout, spheres, clearance=0.04):
+def populate(key, layout, spheres, config: ShelfConfig):
+    cfg = config
     ks = jax.random.split(key, 4)
     target, board = layout["target_prims"], layout["board"]
     forced = board.valid[0].astype(jnp.int32)
-    n_part = jax.random.randint(ks[0], (), MIN_PARTITIONS, MAX_PARTITIONS + 1)
+    n_part = jax.random.randint(ks[0], (), cfg.min_partitions, cfg.max_partitions + 1)
     quota_p = jnp.maximum(n_part - forced, 0)[None]
-    cands = _partition_candidates(ks[1], N_PARTITION_CANDIDATES)
-    ok = common.clearance(cands, spheres) > clearance
+    n_part_c = cfg.partition_candidates
+    cands = _partition_candidates(ks[1], n_part_c)
+    ok = common.clearance(cands, spheres) > cfg.clearance
     parts, _, counts_p = common.select(
-        cands, jnp.full((N_PARTITION_CANDIDATES,), common.PARTITION, jnp.int32), ok,
-        jnp.zeros(N_PARTITION_CANDIDATES, jnp.int32), quota_p, MAX_PARTITIONS,
-        fixed=target, gap_fixed=0.005, gap_accepted=None)
+        cands, jnp.full((n_part_c,), common.PARTITION, jnp.int32), ok,
+        jnp.zeros(n_part_c, jnp.int32), quota_p, cfg.max_partitions,
+        fixed=target, gap_fixed=cfg.partition_gap, gap_accepted=None)
     structure = common.cat(board, parts)
-    n_obj = jax.random.randint(ks[2], (), MIN_OBJECTS, MAX_OBJECTS + 1)
+    n_obj = jax.random.randint(ks[2], (), cfg.min_objects, cfg.max_objects + 1)
     fixed = common.cat(target, structure)
     zeros = lambda k: jnp.zeros(k, jnp.int32)
     # candidates: the first kb under the straight start-goal path (away from the witness; at
-    # most MAX_BLOCKERS of them are taken), the others anywhere
-    kb = 2 * N_BLOCKER_POINTS
-    far = jnp.tile(_far_points(layout["direct_spheres"], spheres, N_BLOCKER_POINTS), (2, 1))
-    objs, obj_labels = _object_candidates(ks[3], kb + N_OBJECT_CANDIDATES, structure, far)
-    ok = (common.clearance(objs, spheres) > clearance) & _inside(objs)
-    k = kb + N_OBJECT_CANDIDATES
+    # most max_blockers of them are taken), the others anywhere
+    kb = 2 * cfg.blocker_points
+    far = jnp.tile(_far_points(layout["direct_spheres"], spheres, cfg.blocker_points), (2, 1))
+    k = kb + cfg.object_candidates
+    objs, obj_labels = _object_candidates(ks[3], k, structure, far)
+    ok = (common.clearance(objs, spheres) > cfg.clearance) & _inside(objs)
     objects, labels, counts_o = common.select(
-        objs, obj_labels, ok, zeros(k), n_obj[None], MAX_OBJECTS, fixed=fixed,
-        gap_fixed=0.002, gap_accepted=0.002, capped=jnp.arange(k) < kb, cap=MAX_BLOCKERS)
+        objs, obj_labels, ok, zeros(k), n_obj[None], cfg.max_objects, fixed=fixed,
+        gap_fixed=cfg.object_gap, gap_accepted=cfg.object_gap, capped=jnp.arange(k) < kb,
+        cap=cfg.max_blockers)
     prims = common.cat(structure, objects, target)
-    label = jnp.concatenate([jnp.full((1 + MAX_PARTITIONS,), common.PARTITION, jnp.int32),
+    label = jnp.concatenate([jnp.full((1 + cfg.max_partitions,), common.PARTITION, jnp.int32),
                              labels, jnp.full((1,), common.TARGET, jnp.int32)])
     ok = (counts_p[0] == quota_p[0]) & (counts_o[0] == n_obj)
     return prims, label, ok
@@ -212,10 +257,18 @@ def _far_points(direct_spheres, witness_spheres, n):
 
 _walls, _wall_labels = common.cabinet_walls(CAB, face_frame=False, counter=False)
 
+# Named settings. "v1": the distribution before the settings existed (commit 29a414e), spelled
+# out so that it stays put when the defaults change. Add a preset (e.g. a calibrated "paper")
+# as one more entry.
+PRESETS = {
+    "v1": ShelfConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.25,
+                      entry_offset=0.12, min_partitions=1, max_partitions=4, min_objects=6,
+                      max_objects=12, max_blockers=2, blocker_points=8, partition_gap=0.005,
+                      object_gap=0.002, partition_candidates=48, object_candidates=96),
+}
+
 SHELF = common.register_domain(common.Domain(
     name="shelf",
     description="target at the back of a bookshelf with 1-4 partitions and 6-12 objects",
-    cabinet=CAB, walls=_walls, wall_labels=_wall_labels,
-    n_variable=1 + MAX_PARTITIONS + MAX_OBJECTS + 1, layout=layout, populate=populate,
-    counts={"partition": (MIN_PARTITIONS, MAX_PARTITIONS),
-            "object": (MIN_OBJECTS, MAX_OBJECTS)}))
+    cabinet=CAB, walls=_walls, wall_labels=_wall_labels, layout=layout, populate=populate,
+    config_class=ShelfConfig, presets=PRESETS))

@@ -1,0 +1,293 @@
+"""What a scene distribution looks like (issue 16, "Paper fidelity"): how much of the unknown
+region its obstacles fill, how the straight start-goal motion meets them, how much room the
+witness path has, and how often Ŵ_unknown's first plan reaches the goal untouched.
+
+    python -m experiments.scene_stats --domain pipes [--scenes 16 --preset v1 --seed 0]
+        [--set clearance=0.02 --set max_blockers=4] [--no-plan] [--out PATH.json]
+
+Prints a summary and writes results/scene_stats/<domain>_<settings>_<device>.json (the
+settings, per-scene values, their summaries, device, jax version) and histograms in
+results/figures/scene_stats_<domain>_<settings>_<device>.png (--figure). A scene takes about
+1 s to generate on a CPU and a batch of first plans tens of seconds: the default 16 scenes
+suit a CPU; pass --scenes 200 on a GPU. Scenes are seeds seed .. seed + n - 1, not filtered by
+the runner's solvability check.
+
+Per scene:
+  fill                 occupied fraction of the unknown region (obstacles and target)
+  n_obstacles          obstacle primitives (pipes; partitions and objects)
+  straight_collides    S(q_start, q_goal), the straight joint motion's swept volume, meets the
+                       occupancy (1 by construction: scenes are "blocked")
+  straight_obstacles   obstacle primitives whose voxels that swept volume meets
+  witness_clearance_m  smallest gap between any obstacle and the witness path's spheres (every
+                       link, WITNESS_STEPS samples per edge); None without obstacles
+  reserved_tube        fraction of the unknown region within `clearance` of the spheres the
+                       generator keeps clear (`generate.witness_spheres`): no obstacle enters it
+  first_plan           plan once from the start with Ŵ_unknown on an empty partial map (all
+                       unknown at 0.5: nothing pruned), execute on the geometric backend:
+                       "success" (goal reached, no contact), "contact", or the plan's failure
+                       (the plan has a wall-clock limit: --plan-timeout, machine dependent)
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import re
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from tqdm import tqdm
+
+import blindjax.robot as robot_lib
+from blindjax import contact, sim
+from blindjax.loop import Loop, LoopConfig, task_of
+from blindjax.planning.costs import CostConfig
+from blindjax.world import scenes as scene_lib
+from blindjax.world import signed_distance, swept_volume
+from blindjax.world.scenes import common, generate
+from experiments.bench import device_name
+
+OUT = Path("results/scene_stats")
+FIGURES = Path("results/figures")
+WITNESS_STEPS = 8
+GEOMETRY = ("fill", "n_obstacles", "straight_collides", "straight_obstacles",
+            "witness_clearance_m", "reserved_tube")
+COUNTS = ("n_obstacles", "straight_obstacles")
+
+
+def settings(domain: str, preset: str | None = None, overrides: dict | None = None):
+    """The domain's settings: a preset (None = the defaults) with `overrides` replaced."""
+    dom = scene_lib.get_domain(domain)
+    base = dom.config_class() if preset is None else scene_lib.preset(domain, preset)
+    return dataclasses.replace(base, **(overrides or {}))
+
+
+def _obstacles(scenes, i):
+    """Scene i's primitives with only the obstacles valid."""
+    prims = jax.tree.map(lambda x: x[i], scenes.primitives)
+    obstacle = common.ROLE[np.asarray(scenes.label[i])] == common.OBSTACLE
+    return prims.replace(valid=prims.valid & jnp.asarray(obstacle))
+
+
+@jax.jit
+def _within(points, spheres, margin):
+    """(M,) bool: point m lies within `margin` of some sphere (P, 4); chunks of 1024 points."""
+    m = points.shape[0]
+    pad = -m % 1024
+    chunks = jnp.concatenate([points, jnp.zeros((pad, 3))]).reshape(-1, 1024, 3)
+    reach2 = (spheres[:, 3] + margin) ** 2
+
+    def one(c):
+        d2 = jnp.sum((c[:, None] - spheres[None, :, :3]) ** 2, axis=-1)
+        return jnp.any(d2 <= reach2, axis=-1)
+
+    return jax.lax.map(one, chunks).reshape(-1)[:m]
+
+
+def dense_witness(witness: np.ndarray, steps: int = WITNESS_STEPS) -> np.ndarray:
+    """(M, 6) -> ((M - 1) * steps + 1, 6): each edge sampled at t = k / steps."""
+    t = np.arange(steps)[:, None] / steps
+    edges = witness[:-1, None] * (1.0 - t) + witness[1:, None] * t
+    return np.concatenate([edges.reshape(-1, witness.shape[1]), witness[-1:]])
+
+
+def scene_geometry(scenes, i: int, robot) -> dict[str, float]:
+    """The GEOMETRY metrics of scene i (module docstring)."""
+    grid, cfg = scenes.grid, scenes.config
+    obstacles = _obstacles(scenes, i)
+    occ = np.asarray(scenes.occupancy[i])
+    swept = np.asarray(swept_volume(grid, robot, scenes.q_start[i], scenes.q_goal[i]))
+    # rasterize's rule per primitive: the voxels within half a voxel of it
+    at_swept = jnp.asarray(np.asarray(grid.centers())[swept])
+    met = np.asarray(signed_distance(obstacles, at_swept) <= 0.5 * grid.voxel_size).any(0)
+    witness = np.asarray(scenes.witness[i])
+    spheres = robot_lib.link_spheres(robot, jnp.asarray(dense_witness(witness))).reshape(-1, 4)
+    gap = float(jnp.min(signed_distance(obstacles, spheres[:, :3]) - spheres[:, 3:4]))
+    kept = generate.witness_spheres(robot, jnp.asarray(witness), cfg.clearance_from_link)
+    unknown = jnp.asarray(grid.centers())[scenes.unknown_slices].reshape(-1, 3)
+    return {"fill": float(occ[scenes.unknown_slices].mean()),
+            "n_obstacles": int(np.asarray(obstacles.valid).sum()),
+            "straight_collides": bool((swept & occ).any()),
+            "straight_obstacles": int(met.sum()),
+            "witness_clearance_m": gap if np.isfinite(gap) else None,
+            "reserved_tube": float(jnp.mean(_within(unknown, kept, cfg.clearance)))}
+
+
+def first_plan_loop(scenes, robot, plan_timeout_s: float, capacity: int) -> Loop:
+    """A one-iteration Ŵ_unknown loop with the geometric backend and the oracle localizer."""
+    config = LoopConfig(max_iters=1, plan_timeout_s=plan_timeout_s, capacity=capacity,
+                        cost=CostConfig(planner="wunknown"))
+    backend = sim.make_backend("geometric", scenes.grid, robot)
+    return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
+                executor=backend, localizer=contact.make_localizer("oracle", scenes.grid, robot))
+
+
+def first_plan(loop: Loop, scenes) -> list[str]:
+    """Per scene: "success", "contact" or the plan's failure (loop.FAILURES)."""
+    m = loop.run(task_of(scenes), loop.executor.world_of(scenes), np.asarray(scenes.seeds))
+    return ["success" if ok else "contact" if hit else str(why)
+            for ok, hit, why in zip(m["success"], m["num_contacts"] > 0, m["failure"])]
+
+
+def summarize(per_scene: dict[str, list]) -> dict:
+    out = {}
+    for key, values in per_scene.items():
+        if key == "first_plan":
+            names, counts = np.unique(values, return_counts=True)
+            out["first_plan_success"] = float(np.mean(np.asarray(values) == "success"))
+            out["first_plan_outcomes"] = {str(k): int(c) for k, c in zip(names, counts)}
+            continue
+        v = np.asarray([x for x in values if x is not None], np.float64)
+        out[key] = None if v.size == 0 else {
+            "mean": float(v.mean()), "median": float(np.median(v)), "min": float(v.min()),
+            "max": float(v.max())}
+    return out
+
+
+def report(domain: str, n_scenes: int = 16, preset: str | None = "v1", seed: int = 0,
+           overrides: dict | None = None, plan: bool = True, plan_timeout_s: float = 60.0,
+           capacity: int = 2 ** 18, chunk: int | None = None) -> dict:
+    """The statistics of scenes seed .. seed + n_scenes - 1 (see the module docstring).
+
+    Scenes are generated and planned `chunk` at a time (default: 8 on a CPU, all of them on
+    an accelerator); a short last chunk is padded with copies of its last scene.
+    """
+    config = settings(domain, preset, overrides)
+    robot = robot_lib.ur10e()
+    chunk = chunk or (8 if jax.default_backend() == "cpu" else n_scenes)
+    seeds = np.arange(seed, seed + n_scenes, dtype=np.uint32)
+    per_scene = {k: [] for k in GEOMETRY + (("first_plan",) if plan else ())}
+    loop = None
+    t0 = time.perf_counter()
+    with tqdm(total=n_scenes, desc=f"{domain} scenes", unit="scene") as bar:
+        for start in range(0, n_scenes, chunk):
+            batch = seeds[start:start + chunk]
+            scenes = scene_lib.sample_seeds(domain, batch, config)
+            for i in range(scenes.n):
+                for k, v in scene_geometry(scenes, i, robot).items():
+                    per_scene[k].append(v)
+            if plan:
+                loop = loop or first_plan_loop(scenes, robot, plan_timeout_s, capacity)
+                padded = scenes.take(np.minimum(np.arange(chunk), len(batch) - 1))
+                per_scene["first_plan"] += first_plan(loop, padded)[:len(batch)]
+            bar.update(len(batch))
+    return {"domain": domain, "preset": preset, "overrides": overrides or {},
+            "config": dataclasses.asdict(config), "scenes": n_scenes,
+            "seeds": [int(s) for s in seeds],
+            "first_plan_settings": {"planner": "wunknown", "max_iters": 1,
+                                    "plan_timeout_s": plan_timeout_s, "capacity": capacity}
+            if plan else None,
+            "summary": summarize(per_scene), "per_scene": per_scene,
+            "seconds": time.perf_counter() - t0, "device": device_name(),
+            "jax": jax.__version__, "backend": jax.default_backend(),
+            "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+
+
+def figure(record: dict, path: Path) -> Path:
+    """Histograms of the per-scene values and a bar chart of the first-plan outcomes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    per = record["per_scene"]
+    keys = [k for k in GEOMETRY if k != "straight_collides"] + (
+        ["first_plan"] if "first_plan" in per else [])
+    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5))
+    for ax, key in zip(axes.flat, keys):
+        if key == "first_plan":
+            outcomes = record["summary"]["first_plan_outcomes"]
+            ax.bar(list(outcomes), list(outcomes.values()))
+            ax.set_title(f"first Ŵ plan (success {record['summary']['first_plan_success']:.2f})")
+            continue
+        values = [v for v in per[key] if v is not None]
+        if key in COUNTS and values:
+            bins = np.arange(min(values), max(values) + 2) - 0.5
+        else:
+            bins = min(20, max(5, len(values) // 3))
+        ax.hist(values, bins=bins)
+        ax.set_title(key)
+        if key == "witness_clearance_m":
+            ax.axvline(record["config"]["clearance"], color="k", ls="--", label="clearance")
+            ax.legend()
+    for ax in list(axes.flat)[len(keys):]:
+        ax.axis("off")
+    fig.suptitle(f"{record['domain']} ({_settings_name(record)}), {record['scenes']} scenes, "
+                 f"straight motion collides in "
+                 f"{record['summary']['straight_collides']['mean']:.2f}; {record['device']}")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def _settings_name(record: dict) -> str:
+    name = record["preset"] or "default"
+    return name + "".join(f"-{k}{v}" for k, v in sorted(record["overrides"].items()))
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^a-z0-9.]+", "-", text.lower()).strip("-")[:60]
+
+
+def _parse_overrides(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"--set takes field=value, got {item!r}")
+        out[key] = json.loads(value)
+    return out
+
+
+def print_summary(record: dict) -> None:
+    print(f"{record['domain']} ({_settings_name(record)}): {record['scenes']} scenes on "
+          f"{record['device']} in {record['seconds']:.0f} s")
+    for key, s in record["summary"].items():
+        if isinstance(s, dict) and "mean" in s:
+            print(f"  {key:20s} mean {s['mean']:.4f}  median {s['median']:.4f}  "
+                  f"[{s['min']:.4f}, {s['max']:.4f}]")
+        else:
+            print(f"  {key:20s} {s}")
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m experiments.scene_stats",
+                                 description=__doc__.split("\n")[0],
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--domain", default="pipes", choices=scene_lib.domain_names())
+    ap.add_argument("--scenes", type=int, default=16)
+    ap.add_argument("--preset", default="v1", help="a preset of the domain's settings; "
+                    "'default' = the settings dataclass's defaults")
+    ap.add_argument("--set", dest="overrides", action="append", default=[],
+                    metavar="FIELD=VALUE", help="replace one setting (JSON value)")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-plan", dest="plan", action="store_false",
+                    help="skip the first Ŵ plans (geometry only)")
+    ap.add_argument("--plan-timeout", type=float, default=60.0)
+    ap.add_argument("--capacity", type=int, default=2 ** 18, help="node-table slots per plan")
+    ap.add_argument("--chunk", type=int, default=None)
+    ap.add_argument("--out", type=Path, default=None, help="the JSON path")
+    ap.add_argument("--figure", type=Path, default=None, help="the figure's path")
+    args = ap.parse_args(argv)
+    preset = None if args.preset == "default" else args.preset
+    record = report(args.domain, args.scenes, preset, args.seed,
+                    _parse_overrides(args.overrides), args.plan, args.plan_timeout,
+                    args.capacity, args.chunk)
+    stem = f"{args.domain}_{_slug(_settings_name(record))}_{_slug(record['device'])}"
+    out = args.out or OUT / f"{stem}.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(record, indent=2) + "\n")
+    fig = figure(record, args.figure or FIGURES / f"scene_stats_{stem}.png")
+    print_summary(record)
+    print(f"wrote {out} and {fig}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

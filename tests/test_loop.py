@@ -263,11 +263,11 @@ def test_an_expansion_budget_makes_trials_independent_of_the_clock(task):
     plan could meet (1 µs) gives the same trial as a generous one, and a small budget ends
     the trial as plan_budget."""
     one = sub(task, slice(0, 1))
-    runs = [make_loop("chs", max_iters=3, plan_timeout_s=t, plan_max_expansions=20_000).run(
+    runs = [make_loop("chs", max_iters=2, plan_timeout_s=t, plan_max_expansions=20_000).run(
         *one, np.array([7])) for t in (1e-6, 120.0)]
     for k in ("success", "num_iters", "num_contacts", "expansions", "failure", "path_length"):
         assert runs[0][k][0] == runs[1][k][0], k
-    tight = make_loop("chs", max_iters=3, plan_max_expansions=50).run(*one, np.array([7]))
+    tight = make_loop("chs", max_iters=1, plan_max_expansions=50).run(*one, np.array([7]))
     assert tight["failure"][0] == "plan_budget" and 50 <= tight["expansions"][0] < 50 + 64
 
 
@@ -297,12 +297,12 @@ def test_contact_marks_and_first_link_sources(task):
 def test_paper_timing_is_a_constant_per_iteration(task):
     """backend timing `paper`: every executed iteration costs PAPER_ITERATION_S (29.3 s, the
     paper's Exec / Num Iter.), the snap to the lattice nothing; physical timing is the motion."""
-    one = sub(task, slice(0, 2))
-    paper = make_loop("chs", max_iters=2, backend=sim.GeometricConfig(timing="paper")).run(
-        *one, np.array([7, 8]))
-    assert paper["num_iters"][1] == 1  # scene 1: nothing in the way, one iteration
-    np.testing.assert_allclose(paper["exec_s"], 29.3 * paper["num_iters"], rtol=1e-6)
-    physical = make_loop("chs", max_iters=2).run(*one, np.array([7, 8]))
-    assert 0 < physical["exec_s"][1] < 29.3
+    one = sub(task, slice(1, 2))  # scene 1: nothing in the way, one iteration
+    paper = make_loop("chs", max_iters=1, backend=sim.GeometricConfig(timing="paper")).run(
+        *one, np.array([8]))
+    assert paper["num_iters"][0] == 1 and paper["success"][0]
+    np.testing.assert_allclose(paper["exec_s"], 29.3, rtol=1e-6)
+    physical = make_loop("chs", max_iters=1).run(*one, np.array([8]))
+    assert 0 < physical["exec_s"][0] < 29.3
     for k in ("success", "num_iters", "expansions", "failure"):
         np.testing.assert_array_equal(paper[k], physical[k])

@@ -456,9 +456,10 @@ class Loop:
         task = task.replace(**shard_scenes(_pad_scenes(fields, n), self.mesh))
         return task, shard_scenes(_pad_scenes(world, n), self.mesh)
 
-    def _execute(self, paths, n_vertices, world, keys, known_free):
-        ex = self.executor(paths, n_vertices, world, keys)
-        return ex, self.localizer(ex, known_free, keys)
+    def _localize(self, ex, known_free, keys):
+        est = self.localizer(ex, known_free, keys)
+        jax.block_until_ready(est.point)
+        return est
 
     def _run(self, task: Task, world, seeds: np.ndarray, progress):
         cfg = self.config
@@ -466,7 +467,7 @@ class Loop:
         belief = self.init_belief(task)
         unknown = task.unknown
         m = {k: np.zeros(b) for k in ("plan_s", "plan_wall_s", "exec_s", "pred_s",
-                                      "path_length")}
+                                      "contact_s", "path_length")}
         m.update(num_iters=np.zeros(b, np.int32), num_contacts=np.zeros(b, np.int32),
                  expansions=np.zeros(b, np.int64), success=np.zeros(b, bool))
         failure = np.array([""] * b, dtype=object)
@@ -488,9 +489,10 @@ class Loop:
         failure[bad_snap] = "error"
         active &= ~bad_snap
 
-        # Compile the predict stage outside the clock (as search.plan does for the search): a
-        # pure call on the initial belief, whose result is dropped.
+        # Compile the predict and localize stages outside the clock (as search.plan does for
+        # the search): pure calls on the initial belief and the snap execution, results dropped.
         jax.block_until_ready(self.predict(belief, unknown, keys).estimate)
+        self._localize(ex, belief.free, snap_keys)
         for it in range(cfg.max_iters):
             if not active.any():
                 break
@@ -523,11 +525,15 @@ class Loop:
                 _report(progress, it, stats, t_iter)
                 continue
             q_path, n_vert = self.paths(task, belief, result)
-            ex, est = self._execute(q_path, n_vert, world, it_keys, belief.free)
+            ex = self.executor(q_path, n_vert, world, it_keys)
             m["exec_s"][found] += np.asarray(ex.exec_s)[found] + self.executor.iteration_overhead_s
             m["path_length"][found] += np.asarray(ex.path_length)[found]
             contact = np.asarray(ex.contact) & found
             m["num_contacts"][contact] += 1
+            t = time.perf_counter()
+            est = self._localize(ex, belief.free, it_keys)
+            if contact.any():  # the paper's Contact Est. (s): the localizer's time per contact
+                m["contact_s"][contact] += (time.perf_counter() - t) / int(contact.sum())
             reached = found & np.asarray(ex.reached)
             m["success"][reached] = True
             belief = self._update(belief, ex, est, result.path, it_keys,
@@ -537,7 +543,7 @@ class Loop:
             _report(progress, it, stats, t_iter)
         failure[active] = "max_iters"
         m["failure"] = failure
-        m["total_s"] = m["plan_s"] + m["exec_s"] + m["pred_s"]
+        m["total_s"] = m["plan_s"] + m["exec_s"] + m["pred_s"] + m["contact_s"]
         return m, belief
 
 

@@ -123,8 +123,9 @@ class Job:
         for j, i in enumerate(indices):
             rows.append(dict(
                 success=bool(m["success"][j]), num_iters=int(m["num_iters"][j]),
-                plan_s=float(m["plan_s"][j]), plan_wall_s=float(m["plan_wall_s"][j]), exec_s=float(m["exec_s"][j]),
-                pred_s=float(m["pred_s"][j]), total_s=float(m["total_s"][j]),
+                plan_s=float(m["plan_s"][j]), plan_wall_s=float(m["plan_wall_s"][j]),
+                exec_s=float(m["exec_s"][j]), pred_s=float(m["pred_s"][j]),
+                contact_s=float(m["contact_s"][j]), total_s=float(m["total_s"][j]),
                 num_contacts=int(m["num_contacts"][j]), path_length=float(m["path_length"][j]),
                 expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
                 scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain,

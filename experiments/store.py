@@ -40,6 +40,7 @@ SCHEMA = pa.schema([
     ("plan_wall_s", pa.float64()),
     ("exec_s", pa.float64()),
     ("pred_s", pa.float64()),
+    ("contact_s", pa.float64()),
     ("total_s", pa.float64()),
     ("num_contacts", pa.int32()),
     ("path_length", pa.float64()),
@@ -58,9 +59,11 @@ SCHEMA = pa.schema([
 
 `plan_s` is each batched plan call's wall time divided among the scenes active in it;
 `plan_wall_s` is the summed wall time of the plan calls the trial took part in (its latency).
+`contact_s` is the contact localizer's time (the paper's Contact Est.): each localize call's wall
+time divided among the scenes that had a contact in it.
 """
 
-ADDED_COLUMNS = ("plan_wall_s",)
+ADDED_COLUMNS = ("plan_wall_s", "contact_s")
 """Columns added after trial tables were first written: a file without them reads as null."""
 
 FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
@@ -76,8 +79,8 @@ _TMP_MARK = ".tmp-"
 
 _INT_RANGE = {pa.int32(): (-(2**31), 2**31 - 1), pa.int64(): (-(2**63), 2**63 - 1)}
 _NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s",
-                "plan_wall_s", "exec_s", "pred_s", "total_s", "path_length", "batch_wall_s",
-                "n_devices"}
+                "plan_wall_s", "exec_s", "pred_s", "contact_s", "total_s", "path_length",
+                "batch_wall_s", "n_devices"}
 
 
 def _check_value(row: int, name: str, typ: pa.DataType, value: Any) -> Any:

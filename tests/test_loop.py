@@ -91,10 +91,13 @@ def test_outcomes_and_bookkeeping(chs_run):
     # scene 2: an unknown obstacle sits on the goal -> never succeeds; ends at the iteration
     # limit, with no path proven, or with the node table full (the 120 s limit cannot bind)
     assert not m["success"][2] and m["failure"][2] in ("max_iters", "no_path", "plan_capacity")
-    np.testing.assert_allclose(m["total_s"], m["plan_s"] + m["exec_s"] + m["pred_s"])
+    np.testing.assert_allclose(m["total_s"],
+                               m["plan_s"] + m["exec_s"] + m["pred_s"] + m["contact_s"])
     assert np.all(m["exec_s"] > 0) and np.all(m["plan_s"] > 0) and np.all(m["expansions"] > 0)
     assert np.all(m["plan_wall_s"] >= m["plan_s"])  # the batched call's wall time vs its share
     assert np.all(m["pred_s"] >= 0)
+    # the localizer's time goes only to scenes with a contact (scene 1 had none)
+    assert m["contact_s"][0] > 0 and m["contact_s"][1] == 0
 
 
 def test_batch_of_one_gives_the_same_outcome(task, chs_run):
@@ -125,7 +128,7 @@ for name, mesh in (("plain", None), ("sharded", scene_mesh())):
     m, belief = make_loop("chs", mesh=mesh).run(task, world, np.array([7, 8, 9]),
                                                 return_belief=True)
     out[name] = {{k: np.asarray(v).tolist() for k, v in m.items()
-                 if k not in ("plan_s", "plan_wall_s", "pred_s", "total_s")}}
+                 if k not in ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s")}}
     out[name]["z"] = np.asarray(belief.z).tolist()
     out[name]["n_kappa"] = np.asarray(belief.n_kappa).tolist()
     out[name]["sharded"] = len(belief.z.sharding.device_set)

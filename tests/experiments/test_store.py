@@ -26,7 +26,7 @@ def trial(i, **changes):
     row = {
         "success": i % 3 != 0, "num_iters": 1 + i % 5, "plan_s": 0.1 * i,
         "plan_wall_s": 0.25 * i, "exec_s": 10.0 + i,
-        "pred_s": 0.0, "total_s": 10.0 + 1.1 * i, "num_contacts": i % 4,
+        "pred_s": 0.0, "contact_s": 0.01 * i, "total_s": 10.0 + 1.11 * i, "num_contacts": i % 4,
         "path_length": 1.0 + i, "expansions": 100 * i,
         "failure": "" if i % 3 != 0 else "max_iters", "scene_seed": 1000 + i, "scene_index": i,
         "domain": "pipes", "planner": "chs", "predictor": "none", "backend": "geometric",
@@ -220,7 +220,7 @@ def test_plan_wall_s_follows_plan_s():
 
 
 def test_missing_column_and_repeated_index(tmp_path):
-    for column in ("pred_s", "plan_wall_s"):  # new rows need the added columns too
+    for column in ("pred_s", "plan_wall_s", "contact_s"):  # new rows need the added columns too
         row = trial(0)
         del row[column]
         with pytest.raises(ValueError, match=f"missing column '{column}'"):
@@ -252,25 +252,28 @@ def test_meta_guards_resume_with_changed_settings(tmp_path):
     assert TrialStore(tmp_path).done_indices() == {0}  # without meta: no check
 
 
-OLD_SCHEMA = pa.schema([f for f in SCHEMA if f.name != "plan_wall_s"])
-"""The trial table before plan_wall_s (the committed results/tables were written with it)."""
+OLD_SCHEMA = pa.schema([f for f in SCHEMA if f.name not in ADDED_COLUMNS])
+"""The trial table before plan_wall_s and contact_s (the committed results/tables were written
+with it)."""
 
 
 def old_rows(indices):
     rows = [trial(i) for i in indices]
     for r in rows:
-        del r["plan_wall_s"]
+        for column in ADDED_COLUMNS:
+            del r[column]
     return pa.Table.from_pylist(rows, schema=OLD_SCHEMA)
 
 
 def test_file_without_an_added_column_reads_it_as_null(tmp_path):
-    assert ADDED_COLUMNS == ("plan_wall_s",)
+    assert ADDED_COLUMNS == ("plan_wall_s", "contact_s")
     pq.write_table(old_rows([1, 0]), tmp_path / TRIALS_FILE)
     table = TrialStore(tmp_path).read()
     assert table.schema == SCHEMA
     assert indices(table) == [0, 1]
-    assert table.column("plan_wall_s").to_pylist() == [None, None]
-    assert np.isnan(table.column("plan_wall_s").to_numpy()).all()
+    for column in ADDED_COLUMNS:
+        assert table.column(column).to_pylist() == [None, None]
+        assert np.isnan(table.column(column).to_numpy()).all()
     # every other column as written: scene 1 has plan_s 0.1 and exec_s 11.0
     assert table.column("plan_s").to_pylist() == [0.0, 0.1]
     assert table.column("exec_s").to_pylist() == [10.0, 11.0]

@@ -41,7 +41,22 @@ METRIC_TITLES = ("Succ. Rate", "Num Iter.", "Iter. (succ.)", "Plan (s)", "Exec (
 PAPER_METRICS = ("succ", "iters", "plan", "exec", "pred", "total")
 """The metrics of each `PAPER` tuple, in its order (the paper has no iters_success)."""
 _COLUMN_OF = {"succ": "success", "iters": "num_iters", "plan": "plan_s", "exec": "exec_s",
-              "pred": "pred_s", "total": "total_s"}
+              "pred": "pred_s", "contact": "contact_s", "total": "total_s"}
+CONTACT_TITLE = "Contact Est. (s)"
+"""The localizer's seconds (the paper's Table II column): shown with --contact-column, and by
+default for a backend with a physical contact pipeline (anything but `geometric`)."""
+
+
+def shows_contact(table) -> bool:
+    """Whether Contact Est. (s) is shown by default: a backend other than geometric ran."""
+    return set(table.column("backend").to_pylist()) != {"geometric"}
+
+
+def metrics(contact: bool = False) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(metric keys, titles) of one domain block; `contact` adds Contact Est. before Total."""
+    if not contact:
+        return METRICS, METRIC_TITLES
+    return METRICS[:-1] + ("contact", "total"), METRIC_TITLES[:-1] + (CONTACT_TITLE, "Total (s)")
 
 PLAN_NOTES = {
     "plan_s": "Plan (s) shows plan_s: the wall time of each batched plan call divided among the "
@@ -118,6 +133,7 @@ class Cell:
     exec: float
     pred: float
     total: float
+    contact: float = math.nan  # mean contact_s; NaN for tables written before it existed
 
 
 # --------------------------------------------------------------------------------------------
@@ -217,12 +233,12 @@ def _fmt(value: float | None) -> str:
     return "–" if value is None or math.isnan(value) else f"{value:.2f}"
 
 
-def _block(cells, row, domain, paper: bool) -> list[str]:
+def _block(cells, row, domain, paper: bool, contact: bool = False) -> list[str]:
     cell = cells.get((*row, domain))
     ref = PAPER.get(row, {}).get(domain) if paper else None
     ref = dict(zip(PAPER_METRICS, ref)) if ref is not None else {}
     out = []
-    for m in METRICS:
+    for m in metrics(contact)[0]:
         s = _fmt(getattr(cell, m) if cell else None)
         if m in ref:
             s += f" ({_fmt(float(ref[m]))})"
@@ -375,17 +391,19 @@ def _settings_items(settings) -> list[tuple[str, str]]:
 
 
 def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s",
-                    settings=None) -> str:
-    """The table, its caption and notes; `settings` (a `settings_note`) adds the settings."""
+                    settings=None, contact: bool = False) -> str:
+    """The table, its caption and notes; `settings` (a `settings_note`) adds the settings,
+    `contact` the Contact Est. (s) column."""
+    titles = metrics(contact)[1]
     head = ["Planner"]
     for d in DOMAINS:
-        head += [f"{d.capitalize()}: {METRIC_TITLES[0]}", *METRIC_TITLES[1:], "n"]
+        head += [f"{d.capitalize()}: {titles[0]}", *titles[1:], "n"]
     lines = ["| " + " | ".join(head) + " |",
              "|" + "---|" + "---:|" * (len(head) - 1)]
     for row in _rows(cells, paper):
         vals = [label(*row)]
         for d in DOMAINS:
-            vals += _block(cells, row, d, paper)
+            vals += _block(cells, row, d, paper, contact)
         lines.append("| " + " | ".join(vals) + " |")
     caption = CAPTION + (" " + PAPER_NOTE if paper else "")
     md = ("**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n\n"
@@ -406,8 +424,9 @@ def _latex_escape(text: str) -> str:
 
 
 def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
-                 settings=None) -> str:
-    k = len(METRICS) + 1  # columns per domain block, n included
+                 settings=None, contact: bool = False) -> str:
+    titles = metrics(contact)[1]
+    k = len(titles) + 1  # columns per domain block, n included
     spec = "l" + "|".join(["r" * k] * len(DOMAINS))
     lines = [
         r"% Requires \usepackage{booktabs,amsmath}.",
@@ -421,7 +440,7 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
                            for d in DOMAINS]) + r" \\",
         "".join(rf"\cmidrule(lr){{{2 + i * k}-{1 + (i + 1) * k}}}" for i in range(len(DOMAINS))),
         " & ".join([r"\textbf{Planner}"]
-                   + [*map(_latex_escape, METRIC_TITLES), "$n$"] * len(DOMAINS))
+                   + [*map(_latex_escape, titles), "$n$"] * len(DOMAINS))
         + r" \\",
         r"\midrule",
     ]
@@ -432,7 +451,7 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
         previous = row[0]
         vals = [_latex_label(*row)]
         for d in DOMAINS:
-            vals += [v.replace("–", "--") for v in _block(cells, row, d, paper)]
+            vals += [v.replace("–", "--") for v in _block(cells, row, d, paper, contact)]
         lines.append(" & ".join(vals) + r" \\")
     note = _latex_escape(PLAN_NOTES[plan_column])
     lines += [r"\bottomrule", r"\end{tabular}",
@@ -506,29 +525,37 @@ def main(argv=None) -> int:
                         help="trial column shown as Plan (s): plan_s (batched plan time divided "
                              "among the active scenes, default) or plan_wall_s (per-trial "
                              "latency; only in tables that record it)")
+    parser.add_argument("--contact-column", action=argparse.BooleanOptionalAction, default=None,
+                        help="show Contact Est. (s), the localizer's time (default: only for a "
+                             "backend other than geometric)")
     args = parser.parse_args(argv)
     try:
         table = load_trials(args.dirs)
+        contact = args.contact_column
+        if contact is None:
+            contact = shows_contact(select_backend(table, args.backend))
         cells = summarize(table, backend=args.backend, plan_column=args.plan_column)
         settings = settings_note(table, backend=args.backend)
     except (ValueError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1
     out = Path(args.out) if args.out else Path(args.dirs[0]) / "table1"
-    paths = write(cells, out, paper=args.paper, plan_column=args.plan_column, settings=settings)
+    paths = write(cells, out, paper=args.paper, plan_column=args.plan_column, settings=settings,
+                  contact=contact)
     print(render_markdown(cells, paper=args.paper, plan_column=args.plan_column,
-                          settings=settings))
+                          settings=settings, contact=contact))
     print("wrote " + ", ".join(map(str, paths)))
     return 0
 
 
 def write(cells, out: Path, paper: bool = False, plan_column: str = "plan_s",
-          settings=None) -> tuple[Path, Path, Path]:
+          settings=None, contact: bool = False) -> tuple[Path, Path, Path]:
     """Write `<out>.md`, `<out>.tex` and `<out>.png` (parents created); returns the paths.
     `settings` (a `settings_note`) adds the settings note to the .md and .tex."""
     md_path, tex_path, png_path = (out.parent / (out.name + s) for s in (".md", ".tex", ".png"))
     out.parent.mkdir(parents=True, exist_ok=True)
-    options = {"paper": paper, "plan_column": plan_column, "settings": settings}
+    options = {"paper": paper, "plan_column": plan_column, "settings": settings,
+               "contact": contact}
     md_path.write_text(render_markdown(cells, **options), encoding="utf-8")
     tex_path.write_text(render_latex(cells, **options), encoding="utf-8")
     plot(cells, png_path, paper=paper)

@@ -51,6 +51,7 @@ def rows_of(variant, backend="geometric", seed_offset=0, trials=None):
         out.append({
             "success": failure == "", "num_iters": iters, "plan_s": plan,
             "plan_wall_s": plan_wall, "exec_s": exe, "pred_s": pred, "total_s": total,
+            "contact_s": 0.5 * (iters - 1),
             "num_contacts": iters - 1, "path_length": 1.0, "expansions": 1000,
             "failure": failure,
             "scene_seed": seed_offset + i, "scene_index": i, "domain": domain,
@@ -61,9 +62,10 @@ def rows_of(variant, backend="geometric", seed_offset=0, trials=None):
 
 
 def write_old_table(job, rows):
-    """A job directory as written before plan_wall_s existed: trials.parquet without it."""
+    """A job directory as written before plan_wall_s and contact_s: trials.parquet without them."""
     job.mkdir(parents=True)
-    pq.write_table(validate_rows(rows).drop_columns(["plan_wall_s"]), job / TRIALS_FILE)
+    pq.write_table(validate_rows(rows).drop_columns(["plan_wall_s", "contact_s"]),
+                   job / TRIALS_FILE)
 
 
 @pytest.fixture
@@ -99,6 +101,19 @@ def test_summarize_plan_wall_s(sweep):
         assert cells[key].total == pytest.approx(want["total"]), key  # total_s unchanged
     with pytest.raises(ValueError, match="plan_column"):
         tables.summarize(tables.load_trials([sweep]), plan_column="exec_s")
+
+
+def test_contact_column_shows_the_localizer_time_before_total(sweep):
+    cells = tables.summarize(tables.load_trials([sweep]))
+    # contact_s = 0.5 (iters - 1) per trial: CHS pipes (2 + 4 + 19 + 3) / 4 * 0.5 = 3.5
+    assert cells[("chs", "none", "pipes")].contact == pytest.approx(3.5)
+    md = tables.render_markdown(cells, contact=True)
+    head, _, chs = [line for line in md.splitlines() if line.startswith("|")][:3]
+    assert "| Pred (s) | Contact Est. (s) | Total (s) | n | Shelf:" in head
+    assert chs.startswith("| CHS | 0.75 | 8.00 | 4.00 | 2.00 | 250.00 | 0.00 | 3.50 | 252.00 | 4 |")
+    assert "Contact Est." not in tables.render_markdown(cells)  # Table I's layout by default
+    tex = tables.render_latex(cells, contact=True)
+    assert r"\multicolumn{9}{c}" in tex and "Contact Est. (s)" in tex
 
 
 def test_labels_follow_the_paper():

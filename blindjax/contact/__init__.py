@@ -4,6 +4,7 @@
     estimate = localizer(execution, known_free, keys)         # ContactEstimate, B leading
 """
 
+from blindjax.contact.cpf import CPFConfig, CPFLocalizer, particle_filter
 from blindjax.contact.estimate import ContactEstimate, Localizer
 from blindjax.contact.oracle import OracleConfig, OracleLocalizer
 from blindjax.registry import Registry
@@ -11,6 +12,8 @@ from blindjax.registry import Registry
 LOCALIZERS = Registry("contact localizer")
 LOCALIZERS.register("oracle", OracleLocalizer, OracleConfig,
                     "true contact point + N(0, σ²), projected to the surface (paper's simulation)")
+LOCALIZERS.register("cpf", CPFLocalizer, CPFConfig,
+                    "contact particle filter on the observer's residual (needs joint signals)")
 
 
 def make_localizer(name: str, grid, robot, config=None) -> Localizer:
@@ -19,5 +22,6 @@ def make_localizer(name: str, grid, robot, config=None) -> Localizer:
     return entry.factory(grid, robot, entry.config() if config is None else config)
 
 
-__all__ = ["ContactEstimate", "LOCALIZERS", "Localizer", "OracleConfig", "OracleLocalizer",
-           "make_localizer"]
+__all__ = ["CPFConfig", "CPFLocalizer", "ContactEstimate", "LOCALIZERS", "Localizer", "OracleConfig",
+           "OracleLocalizer",
+           "make_localizer", "particle_filter"]

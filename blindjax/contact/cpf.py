@@ -82,6 +82,11 @@ class CPFConfig:
     particle seen, refined by its cluster) or "cluster" (the paper's: the centroid of the
     heaviest cluster of the last generation); module docstring. admissible, unexplored: the
     paper's refinements (module docstring); on by default, as in the paper.
+    link_estimator: the third refinement, used by `CPFLocalizer`: the learned link
+    estimator's probabilities p_L reweight the particles by floor + (1 − floor) p_L
+    (`contact.link_estimator`). link_estimator_checkpoint: its checkpoint directory ("" = the
+    shipped results/checkpoints/link_estimator; relative paths from the repository root).
+    link_estimator_floor: the floor, in (0, 1].
     """
 
     n_particles: int = 250
@@ -97,6 +102,9 @@ class CPFConfig:
     estimate: str = "elite"
     admissible: bool = True
     unexplored: bool = True
+    link_estimator: bool = True
+    link_estimator_checkpoint: str = ""
+    link_estimator_floor: float = 0.1
 
     def __post_init__(self):
         def need(ok, field, what):
@@ -129,6 +137,11 @@ class CPFConfig:
         need(self.estimate in ESTIMATES, "estimate", f"one of {', '.join(ESTIMATES)}")
         need(isinstance(self.admissible, bool), "admissible", "a bool")
         need(isinstance(self.unexplored, bool), "unexplored", "a bool")
+        need(isinstance(self.link_estimator, bool), "link_estimator", "a bool")
+        need(isinstance(self.link_estimator_checkpoint, str), "link_estimator_checkpoint",
+             "a directory path ('' = the shipped checkpoint)")
+        need(real(self.link_estimator_floor, 0.0, 1.0, open_low=True), "link_estimator_floor",
+             "in (0, 1]")
 
     def motion_noise(self) -> np.ndarray:
         """(iterations,) σ (m) of each update's perturbation, geometric from first to last."""
@@ -353,23 +366,50 @@ def particle_filter(robot: robot_lib.Robot, q, residual, key, config: CPFConfig 
     return filter_estimate(robot, q, residual, key, qd, known_free, grid, link_weights, config)
 
 
+def motion_direction(execution: Execution) -> jax.Array:
+    """(B, 6) the joint motion that ran into each contact: q_col − q_end (q_end is the stopped
+    edge's start after the retract), where it is over 1e-4 rad; else the window's last q̇.
+
+    The window's own q̇ says little: the MJX backend's window ends after the stop, at rest
+    (q̇ ~ 0 and noise), and only the sign of ⟨n, J q̇⟩ matters to `admissible`.
+    """
+    back = execution.q_col - execution.q_end
+    far = jnp.sqrt(jnp.sum(jnp.square(back), axis=-1, keepdims=True)) > 1e-4
+    return jnp.where(far, back, execution.signals.qd[:, -1])
+
+
 class CPFLocalizer:
     """`Localizer` over a batch: reads each execution's joint-signal window (B, W, 6).
 
-    q and qd are the window's last sample, the residual its last `residual_samples` rows;
-    `valid` is False where the execution had no contact.
+    q is the window's last sample, the residual its last `residual_samples` rows, q̇ for the
+    admissibility test the direction of the motion into the contact (`motion_direction`);
+    known free: the voxels known before the execution and those its completed edges certified
+    (`execution.free`); with `link_estimator`, the learned estimator reads the window's last
+    `window` rows (a shorter window is an error naming both lengths). `valid` is False where
+    the execution had no contact. The checkpoint is loaded here: a missing or corrupt one
+    fails at construction, naming the file.
     """
 
     name = "cpf"
+    needs_signals = True
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: CPFConfig = CPFConfig()):
         self.grid, self.robot, self.config = grid, robot, config
-        uniform = jnp.ones(N_LINKS, jnp.float32)
+        self.link_estimator = None
+        if config.link_estimator:
+            from blindjax.contact import link_estimator
+
+            self.link_estimator = link_estimator.load(config.link_estimator_checkpoint or None)
+        estimator = self.link_estimator
 
         def one(q, qd, residual, key, known_free):
+            if estimator is None:
+                weights = jnp.ones(N_LINKS, jnp.float32)
+            else:
+                weights = estimator.link_weights(residual, q, config.link_estimator_floor)
             return filter_estimate(robot, q, residual, key, qd if config.admissible else None,
                                    known_free if config.unexplored else None,
-                                   grid if config.unexplored else None, uniform, config)
+                                   grid if config.unexplored else None, weights, config)
 
         self._localize = jax.jit(jax.vmap(one))
 
@@ -377,18 +417,22 @@ class CPFLocalizer:
         signals = execution.signals
         if signals.residual.shape[-2] == 0:
             raise ValueError(NO_SIGNALS)
+        window = signals.residual.shape[-2]
+        if self.link_estimator is not None and window < self.link_estimator.config.window:
+            raise ValueError(f"the link estimator reads {self.link_estimator.config.window} "
+                             f"residual samples; the backend's window has {window}")
         for name in ("q", "qd", "residual"):
             errors.check_finite(f"execution.signals.{name}", getattr(signals, name))
         if self.config.unexplored:
             check_grid(self.grid, known_free, "known_free")
-            known_free = jnp.asarray(known_free, bool)
+            known_free = jnp.asarray(known_free, bool) | jnp.asarray(execution.free, bool)
         else:  # unused: a placeholder with the batch axis
             known_free = jnp.zeros(signals.residual.shape[:1], bool)
-        estimate = self._localize(signals.q[:, -1], signals.qd[:, -1], signals.residual, keys,
-                                  known_free)
+        estimate = self._localize(signals.q[:, -1], motion_direction(execution),
+                                  signals.residual, keys, known_free)
         return estimate.replace(valid=estimate.valid & execution.contact)
 
 
 __all__ = ["CPFConfig", "CPFLocalizer", "ESTIMATES", "NO_SIGNALS", "candidate_samples",
-           "cluster_estimate", "filter_estimate", "heaviest_cluster", "friction_cone_cost", "link_lower_bound", "nearest_sample",
+           "cluster_estimate", "filter_estimate", "heaviest_cluster", "motion_direction", "friction_cone_cost", "link_lower_bound", "nearest_sample",
            "particle_filter", "surface_velocities", "systematic_resample"]

@@ -15,6 +15,7 @@ from blindjax.contact.cpf import (
     friction_cone_cost,
     heaviest_cluster,
     link_lower_bound,
+    motion_direction,
     particle_filter,
 )
 from blindjax.errors import ConfigError
@@ -23,8 +24,9 @@ from blindjax.world import VoxelGrid
 
 ROBOT = R.ur10e()
 LINK = np.asarray(ROBOT.surface_link)
-PLAIN = CPFConfig(admissible=False, unexplored=False)
-REFINED = CPFConfig()  # both refinements on, as in the paper
+PLAIN = CPFConfig(admissible=False, unexplored=False, link_estimator=False)
+REFINED = CPFConfig()  # both candidate refinements on, as in the paper (particle_filter takes
+# the link estimator's output as link_weights; tests/contact/test_link_estimator.py)
 GRID = VoxelGrid.create((-1.5, -1.5, -1.0), (60, 60, 56), 0.05)
 
 
@@ -101,7 +103,8 @@ def test_vmap_gives_the_per_item_answer(wrist):
 def test_the_papers_cluster_estimate_finds_most_wrist_contacts(wrist):
     # Measured on 3 x 100 such contacts: 84-87 % within 2 cm (the elite default: 94-97 %).
     q, residual, keys, _, point, _ = wrist
-    config = CPFConfig(admissible=False, unexplored=False, estimate="cluster")
+    config = CPFConfig(admissible=False, unexplored=False, link_estimator=False,
+                       estimate="cluster")
     est = filter_batch(config, q, residual, keys)
     err = np.linalg.norm(np.asarray(est.point) - point, axis=-1)
     assert np.all(np.asarray(est.valid))
@@ -221,7 +224,8 @@ def test_a_residual_window_uses_the_mean_of_its_last_rows(wrist):
     d = np.float32(0.5)
     window = np.concatenate([garbage, residual[:1] + d, residual[:1] - d])
     mean2 = particle_filter(ROBOT, q[0], window, keys[0],
-                            CPFConfig(admissible=False, unexplored=False, residual_samples=2))
+                            CPFConfig(admissible=False, unexplored=False, link_estimator=False,
+                                      residual_samples=2))
     np.testing.assert_allclose(np.asarray(mean2.point), np.asarray(one.point), atol=1e-6)
 
 
@@ -270,6 +274,8 @@ def test_bad_inputs_are_named():
     ("tempering_start", 0.0), ("tempering_start", 1.5), ("residual_std", (0.5,) * 5),
     ("residual_std", (0.5, 0.5, 0.5, 0.13, 0.13, -1.0)), ("residual_samples", 0),
     ("cluster_radius_m", -1.0), ("estimate", "mean"), ("admissible", 1),
+    ("link_estimator", "yes"), ("link_estimator_checkpoint", None),
+    ("link_estimator_floor", 0.0), ("link_estimator_floor", 1.5),
 ])
 def test_config_rejects_out_of_range_settings(field, value):
     with pytest.raises(ConfigError, match=f"{field}="):
@@ -310,3 +316,16 @@ def test_localizer_reads_the_window_and_masks_executions_without_contact(wrist):
     assert out.point.shape == (2, 3) and out.link.shape == (2,)
     np.testing.assert_allclose(np.asarray(out.point[0]), np.asarray(est.point[0]), atol=1e-6)
     np.testing.assert_array_equal(np.asarray(out.valid), [True, False])
+
+
+def test_motion_direction_is_the_way_from_the_edge_start_else_the_last_velocity():
+    w = 3
+    qd = jnp.stack([jnp.full((w, 6), 7.0), jnp.full((w, 6), -2.0)])
+    signals = JointSignals(t=jnp.zeros((2, w)), q=jnp.zeros((2, w, 6)), qd=qd,
+                           tau=jnp.zeros((2, w, 6)), residual=jnp.zeros((2, w, 6)))
+    ex = execution(signals, jnp.array([True, True]))
+    q_col = jnp.array([[0.3, 0.1, 0, 0, 0, 0], [0.2, 0, 0, 0, 0, 0]])
+    q_end = jnp.array([[0.1, 0.1, 0, 0, 0, 0], [0.2, 0, 0, 0, 0, 0]])  # the second never left
+    got = np.asarray(motion_direction(ex.replace(q_col=q_col, q_end=q_end)))
+    np.testing.assert_allclose(got[0], [0.2, 0, 0, 0, 0, 0], atol=1e-7)
+    np.testing.assert_array_equal(got[1], np.full(6, -2.0))

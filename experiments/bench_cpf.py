@@ -1,0 +1,92 @@
+"""Benchmark of the contact particle filter: one update of 250 particles, and batched rates.
+
+    python -m experiments.bench_cpf [--batches 1,16,64 --particles 250 --iterations 15]
+
+One update = weigh every particle (its friction-cone NNLS), resample, perturb and project to
+the surface. Its time is the difference between full filters of `iterations` and of 1 update
+divided by iterations − 1 (so the fixed costs, the surface points at q, the first generation
+and the estimate, drop out); both are reported. Batched: the filter vmapped over B contacts,
+particle updates/s = B × particles × iterations / time. Median of 5 calls after a warm-up;
+noise-free wrist contacts (`tests/contact`'s model). Writes results/bench/cpf_<device>.json.
+On the GPU: --batches 1,64,256,1024,4096.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import blindjax.robot as robot_lib
+from blindjax.contact.cpf import CPFConfig, filter_estimate
+from experiments.bench import write_bench
+
+
+def timed(fn, *args, repeats: int = 5) -> float:
+    """Median seconds of `repeats` calls after one warm-up (synchronised on the outputs)."""
+    jax.block_until_ready(fn(*args))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        jax.block_until_ready(fn(*args))
+        times.append(time.perf_counter() - t)
+    return float(np.median(times))
+
+
+def wrist_contacts(robot, n: int, seed: int = 0):
+    """q (n, 6) and residual τ = Jᵀf (n, 6) of 30 N normal forces on links 4–6."""
+    rng = np.random.default_rng(seed)
+    link = np.asarray(robot.surface_link)
+    q = rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (n, 6)).astype(np.float32)
+    sample = rng.choice(np.flatnonzero(link >= 4), n)
+    normal = np.asarray(jax.vmap(robot_lib.surface_points, in_axes=(None, 0))(robot, q)[1])
+    normal = normal[np.arange(n), sample]
+    jac = np.asarray(jax.vmap(robot_lib.point_jacobian, in_axes=(None, 0, 0, 0))(
+        robot, q, link[sample], robot.surface_local[sample]))[:, :3]
+    return jnp.asarray(q), jnp.asarray(np.einsum("nij,ni->nj", jac, -30.0 * normal), jnp.float32)
+
+
+def batched_filter(robot, config: CPFConfig):
+    weights = jnp.ones(7, jnp.float32)
+
+    def one(q, r, key):
+        return filter_estimate(robot, q, r, key, None, None, None, weights, config).point
+
+    return jax.jit(jax.vmap(one))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--batches", default="1,16,64")
+    ap.add_argument("--particles", type=int, default=250)
+    ap.add_argument("--iterations", type=int, default=15)
+    args = ap.parse_args(argv)
+    batches = [int(b) for b in args.batches.split(",")]
+    robot = robot_lib.ur10e()
+    base = CPFConfig(n_particles=args.particles, iterations=args.iterations, admissible=False,
+                     unexplored=False, link_estimator=False)
+    one_update = dataclasses.replace(base, iterations=1)
+    q, r = wrist_contacts(robot, max(batches))
+    rows = []
+    for b in batches:
+        keys = jax.random.split(jax.random.key(0), b)
+        full = timed(batched_filter(robot, base), q[:b], r[:b], keys)
+        single = timed(batched_filter(robot, one_update), q[:b], r[:b], keys)
+        update = (full - single) / (args.iterations - 1)
+        rows.append(dict(batch=b, filter_ms=1e3 * full, filter_1_update_ms=1e3 * single,
+                         update_ms=1e3 * update,
+                         particle_updates_per_s=b * args.particles / update,
+                         filters_per_s=b / full))
+        print(f"B={b}: filter {1e3 * full:.2f} ms, one update {1e3 * update:.3f} ms, "
+              f"{b * args.particles / update:.3g} particle updates/s")
+    write_bench("cpf", dict(particles=args.particles, iterations=args.iterations,
+                            n_rays=base.n_rays, rows=rows,
+                            goal="<= 1 ms per update of 250 particles at B = 1 on one H100"))
+
+
+if __name__ == "__main__":
+    main()

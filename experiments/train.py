@@ -1,0 +1,329 @@
+"""Train an occupancy predictor on a data set of `experiments.gen_data`, and ship it.
+
+    python -m experiments.train predictor=cnn domain=pipes [data=data/predictors epochs=40
+        batch=32 lr=1e-3 patience=4 widths=16,32,48,64 kernels=7,5,3 n_points=4
+        entropy_weight=0.01 max_minutes=9 seed=0 state=results/device/train
+        out=results/checkpoints eval_samples=8 test_limit=256]
+    python -m experiments.train predictor=diffusion domain=shelf ...
+
+Every epoch (one pass over the training split) it validates, keeps the best parameters, and
+writes an orbax checkpoint of the whole training state under <state>/<predictor>/<domain>/
+(resumed from the last one on the next call: a run cut off after `max_minutes`, or by the
+machine, continues there). Early stopping: `patience` epochs without a better validation
+score. Validation: the CNN's BCE (the score), IoU at 0.5 and Brier; the diffusion model's
+denoising loss at fixed noise (the score) and the sampler's BCE / IoU / Brier on the first
+`eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
+the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
+test metrics beside the two baselines to results/predictors/<predictor>_<domain>.json, and a
+figure of test slices to results/figures/predictor_<predictor>_<domain>.png.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import orbax.checkpoint as ocp
+from flax import nnx
+from tqdm import tqdm
+
+from blindjax.occupancy import checkpoint as ckpt
+from blindjax.occupancy import data as data_lib
+from blindjax.occupancy import metrics as metrics_lib
+from blindjax.occupancy.diffusion import DiffusionConfig, diffusion_loss, sample_estimate
+from blindjax.occupancy.learned import DiffusionPredictorConfig
+from blindjax.occupancy.unet import UNetConfig, bce_entropy_loss, cnn_features
+
+RESULTS = ckpt.REPO_ROOT / "results"
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(int(v) for v in text.split(","))
+
+
+DEFAULTS = {"predictor": "cnn", "domain": "pipes", "data": "data/predictors", "epochs": 40,
+            "batch": 32, "lr": 1e-3, "patience": 4, "widths": (16, 32, 48, 64),
+            "kernels": (7, 5, 3), "n_points": 4, "entropy_weight": 0.01, "max_minutes": 9.0,
+            "seed": 0, "state": "results/device/train", "out": str(ckpt.SHIPPED),
+            "eval_scenes": 32, "eval_samples": 8, "test_limit": 256, "test_samples": 50,
+            "steps": 10, "guidance": 2.0, "chunk": 4, "cond_dropout": 0.15,
+            "results": str(RESULTS), "train_limit": 0}
+PARSERS = {"epochs": int, "batch": int, "lr": float, "patience": int, "widths": _ints,
+           "kernels": _ints, "n_points": int, "entropy_weight": float, "max_minutes": float,
+           "seed": int, "eval_scenes": int, "eval_samples": int, "test_limit": int,
+           "test_samples": int, "steps": int, "guidance": float, "chunk": int,
+           "cond_dropout": float, "train_limit": int}
+
+
+def parse(argv: list[str]) -> dict:
+    run = dict(DEFAULTS)
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        if not sep or key not in run:
+            raise SystemExit(f"expected key=value with key in {', '.join(run)}; got {arg!r}")
+        run[key] = PARSERS.get(key, str)(value)
+    if run["predictor"] not in ("cnn", "diffusion"):
+        raise SystemExit(f"predictor={run['predictor']!r}: must be cnn or diffusion")
+    return run
+
+
+def model_config(run: dict):
+    unet = dict(widths=run["widths"], kernels=run["kernels"], n_points=run["n_points"])
+    if run["predictor"] == "cnn":
+        return UNetConfig(in_channels=3, **unet)
+    return DiffusionConfig(unet=UNetConfig(in_channels=4, temb_dim=64, **unet),
+                           cond_dropout=run["cond_dropout"])
+
+
+class Trainer:
+    """The model, optimizer, jitted steps and the resumable training state of one run."""
+
+    def __init__(self, run: dict):
+        self.run, self.kind = run, run["predictor"]
+        self.config = model_config(run)
+        self.model = ckpt.build(self.kind, self.config, run["seed"])
+        tx = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(run["lr"]))
+        self.opt = nnx.Optimizer(self.model, tx, wrt=nnx.Param)
+        ew = run["entropy_weight"]
+        kind = self.kind
+
+        def loss_fn(model, x, y, key):
+            if kind == "cnn":
+                return bce_entropy_loss(model(cnn_features(x)), y, ew)
+            return diffusion_loss(model, x, y, key)
+
+        @nnx.jit
+        def train_step(model, opt, x, y, key):
+            loss, grads = nnx.value_and_grad(loss_fn)(model, x, y, key)
+            opt.update(model, grads)
+            return loss
+
+        @nnx.jit
+        def eval_loss(model, x, y, key):
+            return loss_fn(model, x, y, key)
+
+        @nnx.jit
+        def cnn_predict(model, x):
+            return jax.nn.sigmoid(model(cnn_features(x)))
+
+        self.train_step, self.eval_loss, self.cnn_predict = train_step, eval_loss, cnn_predict
+        self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
+        self.progress = {"epoch": 0, "best_score": float("inf"), "bad_epochs": 0,
+                         "train_s": 0.0, "train_samples": 0, "history": []}
+        state_dir = Path(run["state"]).resolve() / self.kind / run["domain"]
+        self.manager = ocp.CheckpointManager(
+            state_dir, options=ocp.CheckpointManagerOptions(max_to_keep=1, create=True))
+
+    # -- resumable state ------------------------------------------------------------------
+    def _tree(self):
+        return {"model": nnx.state(self.model, nnx.Param).to_pure_dict(),
+                "opt": nnx.state(self.opt, nnx.OptState).to_pure_dict(), "best": self.best}
+
+    def save(self) -> None:
+        epoch = self.progress["epoch"]
+        self.manager.save(epoch, args=ocp.args.Composite(
+            tree=ocp.args.StandardSave(self._tree()),
+            progress=ocp.args.JsonSave(self.progress)))
+        self.manager.wait_until_finished()
+
+    def restore(self) -> bool:
+        step = self.manager.latest_step()
+        if step is None:
+            return False
+        got = self.manager.restore(step, args=ocp.args.Composite(
+            tree=ocp.args.StandardRestore(self._tree()), progress=ocp.args.JsonRestore()))
+        for part, target in (("model", nnx.state(self.model, nnx.Param)),
+                             ("opt", nnx.state(self.opt, nnx.OptState))):
+            nnx.replace_by_pure_dict(target, got["tree"][part])
+            nnx.update(self.model if part == "model" else self.opt, target)
+        self.best = got["tree"]["best"]
+        self.progress = dict(got["progress"])
+        return True
+
+    def best_model(self):
+        model = ckpt.build(self.kind, self.config)
+        state = nnx.state(model, nnx.Param)
+        nnx.replace_by_pure_dict(state, self.best)
+        nnx.update(model, state)
+        return model
+
+    # -- estimates ------------------------------------------------------------------------
+    def estimate(self, model, x: np.ndarray, *, n_samples: int, batch: int) -> np.ndarray:
+        """Estimates (n, X, Y, Z) of partial maps x with the known voxels re-imposed."""
+        out = []
+        if self.kind == "cnn":
+            for i in range(0, len(x), batch):
+                out.append(np.asarray(self.cnn_predict(model, jnp.asarray(x[i:i + batch]))))
+            est = np.concatenate(out)
+            return np.where(x == 0.0, 0.0, np.where(x == 1.0, 1.0, est))
+        graphdef, state = nnx.split(model)
+        run = self.run
+        chunk = run["chunk"]
+
+        @jax.jit
+        def predict(state, xb, keys):
+            return sample_estimate(nnx.merge(graphdef, state), xb, keys, n_samples=n_samples,
+                                   steps=run["steps"], guidance=run["guidance"], chunk=chunk)
+
+        keys = jax.random.split(jax.random.key(run["seed"] + 99), len(x))
+        for i in range(0, len(x), chunk):
+            xb = x[i:i + chunk]
+            pad = chunk - len(xb)
+            xb_full = np.concatenate([xb, np.repeat(xb[-1:], pad, 0)]) if pad else xb
+            kb = keys[i:i + chunk]
+            kb = jnp.concatenate([kb, jnp.repeat(kb[-1:], pad, 0)]) if pad else kb
+            out.append(np.asarray(predict(state, jnp.asarray(xb_full), kb))[:len(xb)])
+        return np.concatenate(out)
+
+    # -- epochs ---------------------------------------------------------------------------
+    def validate(self, xv, yv) -> dict:
+        run = self.run
+        n = min(len(xv), run["eval_scenes"]) if self.kind == "diffusion" else len(xv)
+        est = self.estimate(self.model, xv[:n], n_samples=run["eval_samples"],
+                            batch=run["batch"])
+        m = metrics_lib.metrics(est, yv[:n], xv[:n])
+        if self.kind == "cnn":
+            m["score"] = m["bce"]
+        else:  # the denoising loss at fixed t and noise: cheap, and what training lowers
+            key = jax.random.key(run["seed"] + 7)
+            losses = [float(self.eval_loss(self.model, jnp.asarray(xv[i:i + run["batch"]]),
+                                           jnp.asarray(yv[i:i + run["batch"]]),
+                                           jax.random.fold_in(key, i)))
+                      for i in range(0, len(xv) - run["batch"] + 1, run["batch"])]
+            m["denoise_loss"] = float(np.mean(losses)) if losses else float("nan")
+            m["score"] = m["denoise_loss"]
+        return m
+
+    def fit(self, xt, yt, xv, yv, deadline: float) -> str:
+        run = self.run
+        b = run["batch"]
+        n_batches = len(xt) // b
+        if n_batches < 1:
+            raise SystemExit(f"the training split has {len(xt)} samples, fewer than batch={b}")
+        while self.progress["epoch"] < run["epochs"]:
+            if self.progress["bad_epochs"] >= run["patience"]:
+                return "early_stop"
+            if time.perf_counter() > deadline:
+                return "time"
+            epoch = self.progress["epoch"]
+            order = np.random.default_rng((run["seed"], epoch)).permutation(len(xt))
+            key = jax.random.fold_in(jax.random.key(run["seed"]), epoch)
+            losses, t_steps = [], 0.0
+            bar = tqdm(range(n_batches), desc=f"{self.kind}/{run['domain']} epoch {epoch}",
+                       unit="batch", leave=False)
+            for i in bar:
+                idx = order[i * b:(i + 1) * b]
+                x, y = jnp.asarray(xt[idx]), jnp.asarray(yt[idx])
+                t = time.perf_counter()
+                loss = float(self.train_step(self.model, self.opt, x, y, jax.random.fold_in(key, i)))
+                if i > 0 or epoch > 0:  # the first step compiles
+                    t_steps += time.perf_counter() - t
+                    self.progress["train_samples"] += b
+                losses.append(loss)
+                bar.set_postfix(loss=f"{loss:.4f}")
+            self.progress["train_s"] += t_steps
+            val = self.validate(xv, yv)
+            better = val["score"] < self.progress["best_score"]
+            if better:
+                self.progress["best_score"] = val["score"]
+                self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
+            self.progress["bad_epochs"] = 0 if better else self.progress["bad_epochs"] + 1
+            self.progress["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)),
+                                             **{f"val_{k}": v for k, v in val.items()}})
+            self.progress["epoch"] = epoch + 1
+            print(json.dumps(self.progress["history"][-1]), flush=True)
+            self.save()
+            if self.progress["bad_epochs"] >= run["patience"]:
+                return "early_stop"
+        return "epochs"
+
+
+def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
+    """Input / target / prediction slices (z through each sample's target mass) side by side."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = min(n, len(x))
+    fig, axes = plt.subplots(n, 3, figsize=(7.5, 2.6 * n), squeeze=False)
+    for r in range(n):
+        mass = y[r].sum(axis=(0, 1))
+        z = int(np.argmax(mass)) if mass.any() else x.shape[-1] // 2
+        for c, (img, name) in enumerate(((x[r], "input"), (y[r], "target"),
+                                         (est[r], "prediction"))):
+            ax = axes[r, c]
+            ax.imshow(img[:, :, z].T, origin="lower", vmin=0, vmax=1, cmap="viridis")
+            ax.set_title(f"{name} (z={z})" if r == 0 else f"z={z}", fontsize=8)
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    run = parse(sys.argv[1:] if argv is None else argv)
+    t0 = time.perf_counter()
+    deadline = t0 + 60.0 * run["max_minutes"]
+    root = Path(run["data"]) / run["domain"]
+    xt, yt = data_lib.load_split(root, "train")
+    if run["train_limit"]:
+        xt, yt = xt[:run["train_limit"]], yt[:run["train_limit"]]
+    xv, yv = data_lib.load_split(root, "val")
+    xs, ys = data_lib.load_split(root, "test")
+    xs, ys = xs[:run["test_limit"]], ys[:run["test_limit"]]
+    print(f"data {root}: train {len(xt)}, val {len(xv)}, test {len(xs)}", flush=True)
+    trainer = Trainer(run)
+    if trainer.restore():
+        print(f"resumed at epoch {trainer.progress['epoch']}", flush=True)
+    stop = trainer.fit(xt, yt, xv, yv, deadline)
+    done = stop != "time"
+    best = trainer.best_model()
+    n_test = run["test_samples"]
+    est = trainer.estimate(best, xs, n_samples=n_test, batch=run["batch"])
+    test = metrics_lib.metrics(est, ys, xs)
+    base = metrics_lib.baselines(xs, ys, metrics_lib.frequency_map(yt))
+    prog = trainer.progress
+    report = {"predictor": trainer.kind, "domain": run["domain"], "stopped": stop,
+              "finished": done, "epochs": prog["epoch"], "test": test, "baselines": base,
+              "beats_baselines": all(test[k] < base[b][k] for b in base for k in ("bce", "brier"))
+              and all(test["iou"] > base[b]["iou"] for b in base),
+              "train_samples_per_s": prog["train_samples"] / prog["train_s"]
+              if prog["train_s"] else None,
+              "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
+              "device": jax.devices()[0].device_kind, "jax": jax.__version__,
+              "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
+              "history": prog["history"]}
+    if trainer.kind == "diffusion":
+        report["sampler"] = {"n_samples": n_test, "steps": run["steps"],
+                             "guidance": run["guidance"]}
+        DiffusionPredictorConfig(n_samples=n_test, steps=run["steps"], guidance=run["guidance"])
+    out = Path(run["out"]) / trainer.kind / run["domain"]
+    ckpt.save_model(out, trainer.kind, trainer.config, best, domain=run["domain"],
+                    shape=xs.shape[1:], metrics={"test": test, "baselines": base,
+                                                 "epochs": prog["epoch"], "finished": done})
+    results = Path(run["results"])
+    (results / "predictors").mkdir(parents=True, exist_ok=True)
+    name = f"{trainer.kind}_{run['domain']}"
+    (results / "predictors" / f"{name}.json").write_text(json.dumps(report, indent=1))
+    figure(results / "figures" / f"predictor_{name}.png", xs, ys, est,
+           f"{name}: test IoU {test['iou']:.3f}, Brier {test['brier']:.4f} "
+           f"(frequency baseline IoU {base['frequency']['iou']:.3f})")
+    print(json.dumps({k: report[k] for k in ("predictor", "domain", "stopped", "epochs", "test",
+                                              "baselines", "beats_baselines",
+                                              "train_samples_per_s")}), flush=True)
+    print(f"wrote {out} in {time.perf_counter() - t0:.0f} s", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -7,10 +7,13 @@
 from blindjax.registry import Registry
 from blindjax.sim.execution import Execution, ExecutionTruth, Executor, JointSignals
 from blindjax.sim.geometric import GeometricBackend, GeometricConfig, GeometricWorld
+from blindjax.sim.mjx import MjxBackend, MjxConfig, MjxWorld
 
 BACKENDS = Registry("backend")
 BACKENDS.register("geometric", GeometricBackend, GeometricConfig,
                   "swept-volume test against the true occupancy (the paper's simulation)")
+BACKENDS.register("mjx", MjxBackend, MjxConfig,
+                  "MJX physics: torque controller, sensor noise, model error, momentum observer")
 
 
 def make_backend(name: str, grid, robot, config=None) -> Executor:
@@ -21,4 +24,5 @@ def make_backend(name: str, grid, robot, config=None) -> Executor:
 
 
 __all__ = ["BACKENDS", "Execution", "ExecutionTruth", "Executor", "GeometricBackend",
-           "GeometricConfig", "GeometricWorld", "JointSignals", "make_backend"]
+           "GeometricConfig", "GeometricWorld", "JointSignals", "MjxBackend", "MjxConfig", "MjxWorld",
+           "make_backend"]

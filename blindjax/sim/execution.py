@@ -26,11 +26,14 @@ class ExecutionTruth:
 
     contact_point: (3,) true contact point on the robot's surface. contact_link: int32 link of
     that point. first_link: int32 most proximal link in true contact (99 without contact).
+    detection_delay_s: float32 first true touch to detection (s; physics backends only, -1
+    where unknown or without contact).
     """
 
     contact_point: jax.Array
     contact_link: jax.Array
     first_link: jax.Array
+    detection_delay_s: jax.Array = -1.0
 
 
 @struct.dataclass(frozen=True)

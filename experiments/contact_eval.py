@@ -149,7 +149,9 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains: list[str], path_l
                 ex = executor(jnp.asarray(paths, jnp.float32),
                               jnp.full((batch,), path_len, jnp.int32),
                               executor.world_of(scenes), keys)
-                hit = np.flatnonzero(np.asarray(ex.contact))
+                # a detection without a true touch (a false alarm) has no point to compare with
+                link = np.asarray(ex.truth.contact_link)
+                hit = np.flatnonzero(np.asarray(ex.contact) & (link >= 1) & (link <= 6))
                 if len(hit):
                     out[d].append((grid, jax.tree.map(lambda x, h=hit: x[h], ex)))
                     held += len(hit)
@@ -245,6 +247,13 @@ def run(source: str = "synthetic", contacts: int = 200, seed: int = 0, batch: in
         by_domain = mjx_batches(robot, contacts, seed, batch, list(domains))
         groups = [g for d in domains for g in by_domain[d]]
         per_domain = {d: int(sum(ex.contact.shape[0] for _, ex in by_domain[d])) for d in domains}
+        delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
+                                for _, ex in groups])
+        delay = delay[delay >= 0]
+        if len(delay):
+            per_domain["detection_delay_s"] = dict(
+                median=float(np.median(delay)), p90=float(np.percentile(delay, 90)),
+                n=int(len(delay)))
     else:
         raise ValueError(f"--source must be synthetic or mjx, got {source!r}")
     base = CPFConfig(n_particles=particles)

@@ -329,3 +329,38 @@ def test_motion_direction_is_the_way_from_the_edge_start_else_the_last_velocity(
     got = np.asarray(motion_direction(ex.replace(q_col=q_col, q_end=q_end)))
     np.testing.assert_allclose(got[0], [0.2, 0, 0, 0, 0, 0], atol=1e-7)
     np.testing.assert_array_equal(got[1], np.full(6, -2.0))
+
+
+def test_contact_cpf_on_the_geometric_backend_stops_with_the_no_signals_error():
+    from blindjax import contact, sim
+    from blindjax.sim.geometric import GeometricWorld
+    from blindjax.world import distance_field
+
+    grid = VoxelGrid.create((-1.0, -1.0, -1.0), (20, 20, 20), 0.1)
+    backend = sim.make_backend("geometric", grid, ROBOT)
+    dist = distance_field(grid, jnp.zeros(grid.shape, bool))[None]
+    q = jnp.asarray(np.array([[0.0, -1.0, 1.0, 0.0, 0.0, 0.0]] * 2, np.float32))[None]
+    ex = backend(q, jnp.array([2], jnp.int32), GeometricWorld(true_dist=dist),
+                 jax.random.split(jax.random.key(0), 1))
+    localizer = contact.make_localizer("cpf", grid, ROBOT, PLAIN)
+    assert localizer.needs_signals
+    with pytest.raises(ValueError, match="needs a backend with joint signals"):
+        localizer(ex, jnp.zeros((1,) + grid.shape, bool), jax.random.split(jax.random.key(1), 1))
+
+
+def test_conf_contact_cpf_composes_into_the_library_config():
+    from hydra import compose, initialize_config_dir
+
+    from experiments import config as C
+
+    overrides = ["contact=cpf", "contact.residual_std=[1,1,1,0.2,0.2,0.2]",
+                 "contact.estimate=cluster", "contact.link_estimator=false"]
+    with initialize_config_dir(config_dir=str(C.CONFIG_DIR), version_base="1.3"):
+        spec = C.to_spec(compose(config_name="config", overrides=overrides), output_dir="o")
+    assert spec.contact.name == "cpf"
+    assert spec.contact.config == CPFConfig(residual_std=(1.0, 1.0, 1.0, 0.2, 0.2, 0.2),
+                                            estimate="cluster", link_estimator=False)
+    with initialize_config_dir(config_dir=str(C.CONFIG_DIR), version_base="1.3"):
+        bad = compose(config_name="config", overrides=["contact=cpf", "contact.estimate=mean"])
+    with pytest.raises(ValueError, match="contact.estimate='mean'"):
+        C.to_spec(bad, output_dir="o")

@@ -206,6 +206,7 @@ def make_rollout(grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig, sce
 
     def rollout(path, n_vertices, geoms, key, max_steps):
         model = with_scene(scene_model, layout, geoms)
+        n_vertices = jnp.maximum(n_vertices, 1)
         n_edges = path.shape[0] - 1
         valid = jnp.arange(n_edges) < n_vertices - 1
         seg = jnp.where(valid, jnp.linalg.norm(path[1:] - path[:-1], axis=-1), 0.0)
@@ -340,7 +341,7 @@ def make_rollout(grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig, sce
     return rollout
 
 
-def check_torque_free_inputs(paths, n_vertices, keys, dof: int = 6) -> None:
+def check_inputs(paths, n_vertices, keys, dof: int = 6) -> None:
     """Raise ValueError naming the value for wrong shapes or non-finite paths."""
     shape = tuple(np.shape(paths))
     if len(shape) != 3 or shape[-1] != dof or shape[1] < 2:
@@ -349,8 +350,8 @@ def check_torque_free_inputs(paths, n_vertices, keys, dof: int = 6) -> None:
     nv = np.asarray(n_vertices)
     if nv.shape != (shape[0],):
         raise ValueError(f"n_vertices must have shape ({shape[0]},), got {nv.shape}")
-    if np.any((nv < 1) | (nv > shape[1])):
-        raise ValueError(f"n_vertices must lie in [1, {shape[1]}], got {nv.tolist()}")
+    if np.any((nv < 0) | (nv > shape[1])):  # 0 or 1: no edge (a lane without a plan)
+        raise ValueError(f"n_vertices must lie in [0, {shape[1]}], got {nv.tolist()}")
     if tuple(np.shape(keys))[:1] != (shape[0],):
         raise ValueError(f"keys must have shape ({shape[0]},), got {np.shape(keys)}")
 
@@ -392,7 +393,7 @@ class MjxBackend:
         return int(np.ceil(1.25 * t / cfg.observer.dt)) + 64
 
     def __call__(self, paths, n_vertices, world: MjxWorld, keys) -> Execution:
-        check_torque_free_inputs(paths, n_vertices, keys)
+        check_inputs(paths, n_vertices, keys)
         b = np.shape(paths)[0]
         if world.geoms.pos.shape[0] != b:
             raise ValueError(f"world holds {world.geoms.pos.shape[0]} scenes, paths {b}")

@@ -117,7 +117,7 @@ def test_bad_inputs_and_settings_are_clear_errors():
     with pytest.raises(ValueError, match=r"scene 0 of test has 3 box geoms but the MJX model "
                                          r"has 2 box slots"):
         scene_geoms(jax.tree.map(lambda x: x[None], three_boxes), SlotCounts(2, 1, 1), "test")
-    backend = sim.BACKENDS.get("mjx").factory.__new__(sim.MjxBackend)  # checks run first
+    backend = sim.make_backend("mjx", GRID, ROBOT, CONFIG)  # input checks run before any compile
     world = MjxWorld(geoms=None)
     paths = np.zeros((1, 4, 6), np.float32)
     keys = jax.random.split(jax.random.key(0), 1)
@@ -127,5 +127,5 @@ def test_bad_inputs_and_settings_are_clear_errors():
         backend(bad, np.array([4]), world, keys)
     with pytest.raises(ValueError, match=r"paths must have shape \(B, L >= 2, 6\)"):
         backend(paths[..., :5], np.array([4]), world, keys)
-    with pytest.raises(ValueError, match=r"n_vertices must lie in \[1, 4\]"):
+    with pytest.raises(ValueError, match=r"n_vertices must lie in \[0, 4\]"):
         backend(paths, np.array([7]), world, keys)

@@ -113,6 +113,7 @@ class Trainer:
             return jax.nn.sigmoid(model(cnn_features(x)))
 
         self.train_step, self.eval_loss, self.cnn_predict = train_step, eval_loss, cnn_predict
+        self._samplers = {}
         self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
         self.progress = {"epoch": 0, "best_score": float("inf"), "bad_epochs": 0,
                          "train_s": 0.0, "train_samples": 0, "history": []}
@@ -165,11 +166,16 @@ class Trainer:
         graphdef, state = nnx.split(model)
         run = self.run
         chunk = run["chunk"]
+        if n_samples not in self._samplers:  # one compilation per sample count
 
-        @jax.jit
-        def predict(state, xb, keys):
-            return sample_estimate(nnx.merge(graphdef, state), xb, keys, n_samples=n_samples,
-                                   steps=run["steps"], guidance=run["guidance"], chunk=chunk)
+            @jax.jit
+            def predict(state, xb, keys):
+                return sample_estimate(nnx.merge(graphdef, state), xb, keys,
+                                       n_samples=n_samples, steps=run["steps"],
+                                       guidance=run["guidance"], chunk=chunk)
+
+            self._samplers[n_samples] = predict
+        predict = self._samplers[n_samples]
 
         keys = jax.random.split(jax.random.key(run["seed"] + 99), len(x))
         for i in range(0, len(x), chunk):

@@ -22,6 +22,8 @@ from flax import nnx
 from blindjax.errors import config_error
 from blindjax.occupancy.deformable import DeformableSampling
 
+HEAD_BIAS = -4.0
+
 
 @dataclasses.dataclass(frozen=True)
 class UNetConfig:
@@ -112,7 +114,10 @@ class UNet(nnx.Module):
                                           rngs=rngs) for s in range(config.stages)])
         self.decoders = nnx.List([Decoder(w[s + 1], w[s], w[s], t, rngs=rngs)
                                   for s in reversed(range(config.stages))])
-        self.head = nnx.Conv(w[0], 1, kernel_size=(1, 1, 1), rngs=rngs)
+        # Targets are sparse (1-5 % of the voxels occupied): starting at p = sigmoid(-4) = 2 %
+        # skips the first epochs' walk of the bias from p = 0.5 down to the prior.
+        self.head = nnx.Conv(w[0], 1, kernel_size=(1, 1, 1), rngs=rngs,
+                             bias_init=nnx.initializers.constant(HEAD_BIAS))
 
     def __call__(self, x: jax.Array, temb: jax.Array | None = None) -> jax.Array:
         m = 1 << self.config.stages

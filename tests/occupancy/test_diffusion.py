@@ -76,6 +76,7 @@ def _maps():
     return jnp.asarray(x)
 
 
+@pytest.mark.slow
 def test_estimate_keeps_the_known_region_and_is_a_probability():
     model = Denoiser(TINY, rngs=nnx.Rngs(0))
     x = _maps()
@@ -91,6 +92,7 @@ def test_estimate_keeps_the_known_region_and_is_a_probability():
     assert np.std(est[xn == 0.5]) > 0
 
 
+@pytest.mark.slow
 def test_estimate_is_keyed_and_batch_independent():
     model = Denoiser(TINY, rngs=nnx.Rngs(0))
     x = _maps()
@@ -104,6 +106,7 @@ def test_estimate_is_keyed_and_batch_independent():
     assert not np.allclose(both, other)
 
 
+@pytest.mark.slow
 def test_diffusion_loss_is_finite_and_differentiable():
     model = Denoiser(TINY, rngs=nnx.Rngs(0))
     x = _maps()

@@ -57,6 +57,7 @@ def test_cnn_predictor_follows_the_protocol_and_keeps_known_voxels(cnn_dir):
         pred(x[:, :8], None)
 
 
+@pytest.mark.slow
 def test_diffusion_predictor_is_keyed_and_keeps_known_voxels(tmp_path):
     path = tmp_path / "diffusion"
     ckpt.save_model(path, "diffusion", DIFF, ckpt.build("diffusion", DIFF), domain="shelf",

@@ -54,6 +54,7 @@ def test_bce_entropy_loss_matches_closed_form():
     assert got == pytest.approx(bce - 0.1 * ent, rel=1e-5)
 
 
+@pytest.mark.slow
 def test_unet_trains_on_a_fixed_batch():
     """A few Adam steps lower the loss of one batch (the whole path differentiates)."""
     import optax

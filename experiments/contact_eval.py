@@ -8,7 +8,7 @@ link_estimator) — it runs `contact=cpf`'s localizer (`CPFLocalizer`, the loop'
 on the same contacts and keys, and reports the fraction of estimates within 4 cm (the paper's
 measure: 73 % on the real UR10e with the refinements, +20 points from them) and 2 cm, the
 median error, and the fraction on the true link. Prints a table, writes
-results/contact_eval/<source>_<device>.json and a figure (the error CDF of each variant and
+results/contact_eval/<source>[_<domains>]_<device>.json and a figure (the error CDF of each variant and
 the within-4 cm bars) beside it.
 
 Sources of contacts:
@@ -23,8 +23,13 @@ Sources of contacts:
              through over the last 0.05–0.5 rad of its motion (the earlier, certified part of
              the path), less those within 3 cm of the contact (the obstacle is there).
 
-On the GPU, 500+ MJX contacts:
-    python -m experiments.contact_eval --source mjx --contacts 600 --batch 200
+On the GPU, 500+ MJX contacts (one domain per call keeps each under 10 minutes; scenes are
+generated on the host, ~1 s each on a CPU):
+    python -m experiments.contact_eval --source mjx --domains pipes --contacts 300 --batch 200
+    python -m experiments.contact_eval --source mjx --domains shelf --contacts 300 --batch 200
+
+On a 2-core CPU: 200 synthetic contacts take ~3 min (all five variants); the MJX source ~1–2
+min per batch of 2 scenes (3 contacts, two variants, 64 particles: 5 min).
 """
 
 from __future__ import annotations
@@ -242,32 +247,34 @@ def run(source: str = "synthetic", contacts: int = 200, seed: int = 0, batch: in
     if source == "synthetic":
         grid, exs = synthetic_batches(robot, contacts, seed, batch)
         groups = [(grid, ex) for ex in exs]
-        per_domain = None
+        per_domain = detection_delay = None
     elif source == "mjx":
         by_domain = mjx_batches(robot, contacts, seed, batch, list(domains))
         groups = [g for d in domains for g in by_domain[d]]
         per_domain = {d: int(sum(ex.contact.shape[0] for _, ex in by_domain[d])) for d in domains}
+        detection_delay = None  # first true touch to detection (s), from the record's truth
         delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
                                 for _, ex in groups])
         delay = delay[delay >= 0]
         if len(delay):
-            per_domain["detection_delay_s"] = dict(
-                median=float(np.median(delay)), p90=float(np.percentile(delay, 90)),
-                n=int(len(delay)))
+            detection_delay = dict(median=float(np.median(delay)),
+                                   p90=float(np.percentile(delay, 90)), n=int(len(delay)))
     else:
         raise ValueError(f"--source must be synthetic or mjx, got {source!r}")
     base = CPFConfig(n_particles=particles)
     results = evaluate(robot, groups, base, seed, variants)
     table = summarize(results)
     record = dict(source=source, contacts=int(sum(ex.contact.shape[0] for _, ex in groups)),
-                  contacts_per_domain=per_domain, seed=seed, batch=batch,
+                  contacts_per_domain=per_domain, detection_delay_s=detection_delay,
+                  seed=seed, batch=batch,
                   cpf={k: v for k, v in dataclasses.asdict(base).items()
                        if k not in REFINEMENTS},
                   variants=table, goal=dict(within_4cm=0.73, gain_points=15),
                   wall_s=round(time.perf_counter() - t0, 1), device=device_name(),
                   jax=jax.__version__, date=time.strftime("%Y-%m-%d %H:%M:%S"))
     out.mkdir(parents=True, exist_ok=True)
-    stem = f"{source}_{slug(device_name())}"
+    where = "" if source == "synthetic" else "_" + "-".join(domains)
+    stem = f"{source}{where}_{slug(device_name())}"
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
     if make_figure:
         figure(results, table, out / f"{stem}.png",

@@ -6,6 +6,15 @@
 
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer, particle_filter
 from blindjax.contact.estimate import ContactEstimate, Localizer
+from blindjax.contact.observer import (
+    ArmDynamics,
+    ObserverConfig,
+    ObserverState,
+    arm_dynamics,
+    observer_init,
+    observer_step,
+    run_observer,
+)
 from blindjax.contact.oracle import OracleConfig, OracleLocalizer
 from blindjax.registry import Registry
 
@@ -24,4 +33,6 @@ def make_localizer(name: str, grid, robot, config=None) -> Localizer:
 
 __all__ = ["CPFConfig", "CPFLocalizer", "ContactEstimate", "LOCALIZERS", "Localizer", "OracleConfig",
            "OracleLocalizer",
-           "make_localizer", "particle_filter"]
+           "make_localizer", "particle_filter",
+           "ArmDynamics", "ObserverConfig", "ObserverState", "arm_dynamics", "observer_init",
+           "observer_step", "run_observer"]

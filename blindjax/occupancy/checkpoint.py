@@ -9,8 +9,10 @@ unreadable or corrupt, of another kind or grid, or with parameters of other shap
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
+import logging
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +24,19 @@ from blindjax.occupancy.unet import UNet, UNetConfig
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = REPO_ROOT / "results" / "checkpoints"
+
+
+@contextlib.contextmanager
+def _quiet_orbax():
+    """orbax logs every metadata-store open and close at INFO through absl (15 lines per
+    load in a Hydra run, whose root logger is at INFO)."""
+    log = logging.getLogger("absl")
+    level = log.level
+    log.setLevel(max(level, logging.WARNING))
+    try:
+        yield
+    finally:
+        log.setLevel(level)
 
 
 class CheckpointError(ValueError):
@@ -54,7 +69,7 @@ def save_model(path, kind: str, config, model, *, domain: str, shape, metrics=No
     path = Path(path).resolve()
     path.mkdir(parents=True, exist_ok=True)
     pure = nnx.state(model, nnx.Param).to_pure_dict()
-    with ocp.StandardCheckpointer() as ckpt:
+    with _quiet_orbax(), ocp.StandardCheckpointer() as ckpt:
         ckpt.save(path / "params", pure, force=True)
     meta = {"kind": kind, "config": config_to_json(kind, config), "domain": domain,
             "shape": list(shape), "metrics": metrics or {}}
@@ -92,7 +107,7 @@ def load_model(path, kind: str, domain: str | None = None, shape=None):
     want = state.to_pure_dict()
     params_dir = path / "params"
     try:
-        with ocp.StandardCheckpointer() as ckpt:
+        with _quiet_orbax(), ocp.StandardCheckpointer() as ckpt:
             got = ckpt.restore(params_dir)
     except Exception as err:  # orbax raises many types for a damaged directory
         raise CheckpointError(f"predictor checkpoint {params_dir} is missing or corrupt: "

@@ -34,13 +34,14 @@ class DiffusionPredictorConfig:
     """checkpoint: as CNNConfig's (default results/checkpoints/diffusion/<domain>).
     n_samples: samples averaged per estimate (paper: 50). steps: DPM-Solver++(2M) steps
     (10–20 are enough guided, FACTS.md). guidance: classifier-free guidance weight w (> 1).
-    chunk: scenes sampled together (n_samples × chunk grids per network call; memory)."""
+    chunk: scenes sampled together (2 × n_samples × chunk grids per guided network call;
+    the largest divisor of the batch up to it is used). Estimates do not depend on it."""
 
     checkpoint: str | None = None
     n_samples: int = 50
     steps: int = 10
     guidance: float = 2.0
-    chunk: int = 1
+    chunk: int = 4
 
     def __post_init__(self):
         if self.n_samples < 1:

@@ -39,7 +39,7 @@ def test_cnn_checkpoint_round_trip_gives_the_same_predictions(cnn_dir):
     path, model = cnn_dir
     loaded, meta = ckpt.load_model(path, "cnn", "pipes", SHAPE)
     assert meta["domain"] == "pipes" and meta["kind"] == "cnn"
-    x = cnn_features(_maps(1))
+    x = cnn_features(_maps(1)[:, :8, :8, :8])
     np.testing.assert_allclose(np.asarray(loaded(x)), np.asarray(model(x)), atol=1e-6)
 
 

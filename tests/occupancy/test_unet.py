@@ -13,9 +13,9 @@ TINY = UNetConfig(widths=(4, 8, 8, 8), kernels=(5, 3, 3), n_points=2)
 
 def test_unet_maps_a_grid_to_logits_of_the_same_grid():
     model = UNet(TINY, rngs=nnx.Rngs(0))
-    x = cnn_features(jnp.full((2, 24, 40, 32), 0.5))
-    assert x.shape == (2, 24, 40, 32, 3)
-    assert model(x).shape == (2, 24, 40, 32)
+    x = cnn_features(jnp.full((2, 8, 16, 24), 0.5))
+    assert x.shape == (2, 8, 16, 24, 3)
+    assert nnx.jit(lambda m, x: m(x))(model, x).shape == (2, 8, 16, 24)
 
 
 def test_unet_with_timestep_embedding():

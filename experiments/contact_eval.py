@@ -7,7 +7,10 @@ For every variant — all refinements on, none, and each alone (admissible, unex
 link_estimator) — it runs `contact=cpf`'s localizer (`CPFLocalizer`, the loop's own stage)
 on the same contacts and keys, and reports the fraction of estimates within 4 cm (the paper's
 measure: 73 % on the real UR10e with the refinements, +20 points from them) and 2 cm, the
-median error, and the fraction on the true link. Prints a table, writes
+median error, and the fraction on the true link; beside them the exhaustive reference for
+"none" and "all": the maximum-likelihood surface sample by brute force over every candidate
+(argmin ℓ − 2 log w_link), the best a single-residual estimator can do, which the filter
+approximates. Prints a table, writes
 results/contact_eval/<source>[_<domains>]_<device>.json and a figure (the error CDF of each variant and
 the within-4 cm bars) beside it.
 
@@ -49,7 +52,14 @@ from tqdm import tqdm
 import blindjax.robot as robot_lib
 from blindjax import sim
 from blindjax.contact import link_estimator as le
-from blindjax.contact.cpf import CPFConfig, CPFLocalizer
+from blindjax.contact.cpf import (
+    N_LINKS,
+    CPFConfig,
+    CPFLocalizer,
+    candidate_samples,
+    friction_cone_cost,
+    motion_direction,
+)
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid
 from experiments.bench import device_name
@@ -196,14 +206,51 @@ def evaluate(robot, groups, base: CPFConfig, seed: int, variants=tuple(VARIANTS)
     return results
 
 
+def exhaustive_points(robot, grid, ex: Execution, config: CPFConfig, estimator) -> jax.Array:
+    """(B, 3) the maximum-likelihood surface sample of each contact over every candidate the
+    config's refinements allow: argmin ℓ − 2 log w_link (the filter's target, found by brute
+    force; the reference the CPF is measured against)."""
+    n = robot.surface_link.shape[0]
+
+    def one(q, qd, residual, known_free):
+        pts, normals = robot_lib.surface_points(robot, q)
+        weights = (jnp.ones(N_LINKS, jnp.float32) if estimator is None
+                   else estimator.link_weights(residual, q, config.link_estimator_floor))
+        allowed = candidate_samples(robot, q, qd, known_free, grid, weights, normals, pts, config)
+        r = jnp.mean(residual[-config.residual_samples:], axis=0)  # as the filter reads it
+        cost = friction_cone_cost(robot, q, jnp.arange(n), normals, r, config)
+        cost = cost - 2.0 * jnp.log(weights[robot.surface_link])
+        return pts[jnp.argmin(jnp.where(allowed, cost, jnp.inf))]
+
+    return jax.jit(jax.vmap(one))(ex.signals.q[:, -1], motion_direction(ex),
+                                  ex.signals.residual, ex.free)
+
+
+def evaluate_exhaustive(robot, groups, base: CPFConfig, variants) -> dict:
+    """{"exhaustive <variant>": errors, on_link} for the variants given (brute force)."""
+    results = {}
+    for name in variants:
+        config = variant_config(base, VARIANTS[name])
+        estimator = le.load(config.link_estimator_checkpoint or None) \
+            if config.link_estimator else None
+        errs = []
+        for grid, ex in tqdm(groups, desc=f"exhaustive {name}", unit="batch", leave=False):
+            p = exhaustive_points(robot, grid, ex, config, estimator)
+            errs.append(np.linalg.norm(np.asarray(p) - np.asarray(ex.truth.contact_point), axis=-1))
+        results[f"exhaustive {name}"] = dict(errors=np.concatenate(errs), on_link=None,
+                                             batch_s=[])
+    return results
+
+
 def summarize(results: dict) -> dict:
     table = {}
     for name, r in results.items():
         e = r["errors"]
         table[name] = dict(
-            refinements=list(VARIANTS[name]), n=int(len(e)),
+            refinements=list(VARIANTS[name.removeprefix("exhaustive ")]), n=int(len(e)),
             within_4cm=float(np.mean(e < 0.04)), within_2cm=float(np.mean(e < 0.02)),
-            median_error_m=float(np.median(e)), on_true_link=float(np.mean(r["on_link"])),
+            median_error_m=float(np.median(e)),
+            on_true_link=None if r["on_link"] is None else float(np.mean(r["on_link"])),
             invalid=int(np.sum(~np.isfinite(e))),
             # the first batch includes compilation
             s_per_batch_warm=float(np.median(r["batch_s"][1:])) if len(r["batch_s"]) > 1 else None)
@@ -222,13 +269,15 @@ def figure(results: dict, table: dict, path: Path, title: str) -> None:
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
     for name, r in results.items():
         e = np.sort(np.minimum(r["errors"], 1.0)) * 100
-        ax1.plot(e, np.arange(1, len(e) + 1) / len(e), label=name)
+        ax1.plot(e, np.arange(1, len(e) + 1) / len(e), label=name,
+                 ls="--" if name.startswith("exhaustive") else "-")
     ax1.axvline(4, color="k", ls=":", lw=1)
     ax1.set(xlim=(0, 30), xlabel="localization error (cm)", ylabel="fraction of contacts",
             title="error CDF")
     ax1.legend()
     names = list(results)
-    ax2.bar(names, [100 * table[n]["within_4cm"] for n in names], color="tab:blue")
+    ax2.bar(names, [100 * table[n]["within_4cm"] for n in names],
+            color=["tab:gray" if n.startswith("exhaustive") else "tab:blue" for n in names])
     ax2.axhline(73, color="tab:red", ls="--", lw=1, label="paper, real UR10e (73 %)")
     ax2.set(ylabel="% within 4 cm", ylim=(0, 100), title="within 4 cm")
     ax2.tick_params(axis="x", rotation=25)
@@ -263,6 +312,8 @@ def run(source: str = "synthetic", contacts: int = 200, seed: int = 0, batch: in
         raise ValueError(f"--source must be synthetic or mjx, got {source!r}")
     base = CPFConfig(n_particles=particles)
     results = evaluate(robot, groups, base, seed, variants)
+    results.update(evaluate_exhaustive(robot, groups, base, [v for v in ("none", "all")
+                                                             if v in variants]))
     table = summarize(results)
     record = dict(source=source, contacts=int(sum(ex.contact.shape[0] for _, ex in groups)),
                   contacts_per_domain=per_domain, detection_delay_s=detection_delay,
@@ -282,10 +333,11 @@ def run(source: str = "synthetic", contacts: int = 200, seed: int = 0, batch: in
     print(f"{record['contacts']} {source} contacts, {particles} particles "
           f"({record['wall_s']} s, {device_name()})")
     print(f"{'variant':<22}{'<4 cm':>8}{'<2 cm':>8}{'median':>10}{'link':>8}")
-    for name in variants:
+    for name in results:
         r = table[name]
+        link = "" if r["on_true_link"] is None else f"{100 * r['on_true_link']:>7.1f}%"
         print(f"{name:<22}{100 * r['within_4cm']:>7.1f}%{100 * r['within_2cm']:>7.1f}%"
-              f"{100 * r['median_error_m']:>8.1f}cm{100 * r['on_true_link']:>7.1f}%")
+              f"{100 * r['median_error_m']:>8.1f}cm{link}")
     print(f"refinements add {table.get('gain_points')} points within 4 cm -> {out / stem}.json")
     return record
 

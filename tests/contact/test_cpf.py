@@ -143,6 +143,7 @@ def test_the_estimate_sits_on_the_surface_with_its_outward_normal(wrist):
         assert LINK[j] == int(est.link[i])
 
 
+@pytest.mark.slow  # ~16 s on 2 CPU cores
 def test_upper_arm_estimates_explain_the_residual_as_well_as_exhaustive_search():
     # One residual cannot pin a contact on links 1-3 (FACTS: 2-3 joints see it), so the
     # measure is the fit, not the distance: ℓ at the estimate against the least ℓ over every
@@ -214,6 +215,7 @@ def test_no_admissible_candidate_gives_an_invalid_estimate(refined):
     assert not np.any(np.asarray(all_free.valid))
 
 
+@pytest.mark.slow  # ~12 s: three window shapes compile
 def test_a_residual_window_uses_the_mean_of_its_last_rows(wrist):
     q, residual, keys, _, _, _ = wrist
     one = particle_filter(ROBOT, q[0], residual[0], keys[0], PLAIN)

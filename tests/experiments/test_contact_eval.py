@@ -65,4 +65,6 @@ def test_a_tiny_synthetic_run_writes_its_record_and_figure(tmp_path):
         100 * (saved["variants"]["all"]["within_4cm"] - saved["variants"]["none"]["within_4cm"]),
         abs=0.05)
     assert record["device"] == saved["device"]
+    for name in ("exhaustive none", "exhaustive all"):  # the brute-force reference rows
+        assert saved["variants"][name]["n"] == 6
     jax.clear_caches()

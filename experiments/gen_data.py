@@ -49,6 +49,18 @@ def parse(argv: list[str]) -> tuple[dict, data.DataConfig]:
     return run, data.DataConfig(**cfg)
 
 
+def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) -> None:
+    """A shard kept from an earlier run must hold exactly samples start..stop of this seed."""
+    with np.load(path) as z:
+        index, seeds = z["index"], z["scene_seed"]
+    want = np.arange(start, stop)
+    if not (np.array_equal(index, want)
+            and np.array_equal(seeds, data.scene_seed(seed, split_id, want))):
+        raise SystemExit(f"{path} holds samples {index.min()}..{index.max()} of another run "
+                         f"(seed or shard size); expected {start}..{stop - 1} of seed {seed}: "
+                         f"remove it or pick another out=")
+
+
 def generate(run: dict, config: data.DataConfig) -> dict:
     root = Path(run["out"]) / run["domain"]
     root.mkdir(parents=True, exist_ok=True)
@@ -64,6 +76,7 @@ def generate(run: dict, config: data.DataConfig) -> dict:
             shards[split].append(name)
             stop = min(n, start + run["shard"])
             if (root / name).is_file():
+                _check_shard(root / name, run["seed"], split_id, start, stop)
                 bar.update(stop - start)
                 continue
             parts = []

@@ -279,7 +279,6 @@ def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
 def main(argv=None) -> int:
     run = parse(sys.argv[1:] if argv is None else argv)
     t0 = time.perf_counter()
-    deadline = t0 + 60.0 * run["max_minutes"]
     root = Path(run["data"]) / run["domain"]
     xt, yt = data_lib.load_split(root, "train")
     if run["train_limit"]:
@@ -291,6 +290,7 @@ def main(argv=None) -> int:
     trainer = Trainer(run)
     if trainer.restore():
         print(f"resumed at epoch {trainer.progress['epoch']}", flush=True)
+    deadline = time.perf_counter() + 60.0 * run["max_minutes"]  # of training, data loaded
     stop = trainer.fit(xt, yt, xv, yv, deadline)
     done = stop != "time"
     best = trainer.best_model()

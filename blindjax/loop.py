@@ -275,6 +275,9 @@ class Loop:
                  executor: Executor, localizer: Localizer, predictor: Predictor | None = None,
                  mesh: Mesh | None = None):
         self.grid, self.robot, self.config = grid, robot, config
+        if getattr(localizer, "needs_signals", False) and not executor.records_signals:
+            raise ValueError(f"contact={localizer.name} needs a backend that records joint "
+                             f"signals (backend=mjx); backend={executor.name} records none")
         predictor = NoPredictor() if predictor is None else predictor
         self.executor, self.localizer, self.predictor = executor, localizer, predictor
         self.mesh = mesh

@@ -309,3 +309,11 @@ def test_paper_timing_is_a_constant_per_iteration(task):
     assert 0 < physical["exec_s"][0] < 29.3
     for k in ("success", "num_iters", "expansions", "failure"):
         np.testing.assert_array_equal(paper[k], physical[k])
+
+
+def test_a_localizer_that_needs_signals_is_refused_with_a_backend_that_records_none():
+    cpf = contact.make_localizer("cpf", GRID, ROBOT)
+    executor = sim.make_backend("geometric", GRID, ROBOT)
+    with pytest.raises(ValueError, match="contact=cpf needs a backend that records joint "
+                                         "signals.*backend=geometric records none"):
+        Loop(GRID, ROBOT, LoopConfig(), OFFSET, SHAPE, executor=executor, localizer=cpf)

@@ -92,10 +92,13 @@ class Executor(Protocol):
     from what the planner knows. iteration_overhead_s: time the loop adds to each
     plan–execute iteration's execution beyond what the record says (a timing model's fixed
     cost, e.g. the geometric backend's `timing: paper`; 0 where the record holds it all).
+    records_signals: whether `Execution.signals` holds joint signals (W > 0); a localizer with
+    `needs_signals` (the particle filter) is refused at once without them.
     """
 
     name: str
     iteration_overhead_s: float
+    records_signals: bool
 
     def world_of(self, scenes) -> Any:
         """What this backend needs about a batch of `blindjax.world.scenes.Scenes`."""

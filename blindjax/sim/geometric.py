@@ -157,6 +157,7 @@ class GeometricBackend:
                  config: GeometricConfig = GeometricConfig()):
         self.grid, self.robot, self.config = grid, robot, config
         self.iteration_overhead_s = config.paper_iteration_s if config.timing == "paper" else 0.0
+        self.records_signals = False
         one = make_execute_one(grid, robot, config)
         self._execute = jax.jit(jax.vmap(one))
 

@@ -361,6 +361,7 @@ class MjxBackend:
 
     name = "mjx"
     iteration_overhead_s = 0.0  # the record's exec_s is the simulated time of everything
+    records_signals = True
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig = MjxConfig()):
         self.grid, self.robot, self.config = grid, robot, config

@@ -46,7 +46,7 @@ for step in "$@"; do
       # shellcheck disable=SC2086
       python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" \
         test_limit=128 ${EXTRA_TRAIN:-} 2>&1 | tr '\r' '\n' | grep -E "^\{|resumed|wrote|Error|data " ;;
-    bench) python3 -m experiments.bench_predictors --domain pipes 2>&1 | grep -E "^\{|wrote|Error" ;;
+    bench) python3 -m experiments.bench_predictors --domain pipes --repeats 3 2>&1 | grep -E "^\{|wrote|Error" ;;
     *) echo "unknown step $step"; exit 2 ;;
   esac
   echo "step $step: $(( $(date +%s) - t0 )) s"

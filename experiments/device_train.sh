@@ -12,7 +12,7 @@
 # EXTRA_TRAIN (env) adds key=value settings to every train step, e.g. "batch=64 lr=2e-3";
 # GEN_BATCH (env, default 256) is gen_data's batch.
 # Back in $OUT: predictors.tgz (metrics JSON, figures, bench JSON), ckpt_<kind>_<domain>.tgz
-# (the shipped checkpoints) and data.tgz (the data set, ~0.3-1 kB a sample). The resumable
+# (the shipped checkpoints) and data.tgz (the data set, ~0.25 kB a sample). The resumable
 # training state stays in results/device/train on the machine (params + Adam + best: ~17 MB
 # a model, over the return limit): a warm machine resumes, a fresh one starts that model over.
 # Back here: for f in FILES_AT/*.tgz; do tar xzf "$f"; done   (then carry "data" next time)

@@ -4,7 +4,8 @@
         shard=1024 out=data/predictors] [noise_rad=0.25 edges=24 contact_mark=estimate ...]
 
 Writes <out>/<domain>/manifest.json and bit-packed compressed shards <split>-<start>.npz
-(3 bits per voxel: free, contact, target; about 1 kB per sample compressed). A shard that
+(3 bits per voxel: free, contact, target; ~0.25 kB a sample compressed, measured on 256
+CPU samples of each domain). A shard that
 exists is skipped, so a run cut off resumes where it stopped. Prints samples/s.
 """
 

@@ -25,6 +25,15 @@ Truth (evaluation only): MJX's deepest robot–obstacle contact at the detection
 last one seen while moving, when the observer fired after the touch ended), the first link in
 contact, and the detection delay: first true MJX contact to detection (`ExecutionTruth`'s
 `detection_delay_s`; −1 without a touch or a detection).
+
+Measured on the 2-core development CPU (shared, 2026-12-15): one control step of the whole
+rollout ~7 ms at B = 2 (`experiments/bench_mjx.py step`: 308 lane-steps/s; raw `mjx.step` 286
+steps/s), first call ~100 s of compilation; `experiments.run ~experiment backend=mjx
+n_scenes=2 batch_size=2 loop.max_iters=3` took 5 min 15 s (contact=oracle) and 4 min 32 s
+(contact=cpf), the solvability filter and compilation included. The default slots (28 boxes,
+16 capsules, 12 cylinders; pipes scenes use ≤ 13 / 11 / 1) give 864 contact slots per step:
+lower them, or set max_geom_pairs (MJX ranks pairs by bounding spheres, which large walls win,
+so keep it well above the number of walls near the arm), where speed matters.
 """
 
 from __future__ import annotations

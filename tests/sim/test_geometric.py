@@ -137,8 +137,9 @@ def test_free_path_reaches_and_noise_moves_the_estimate(pipe_scene):
 def test_unknown_stage_names_are_clear_errors():
     with pytest.raises(ValueError, match="unknown backend 'mujoco'; registered: geometric"):
         sim.make_backend("mujoco", GRID, ROBOT)
-    with pytest.raises(ValueError, match="unknown contact localizer 'cpf'; registered: oracle"):
-        contact.make_localizer("cpf", GRID, ROBOT)
+    with pytest.raises(ValueError, match="unknown contact localizer 'kalman'; registered: "
+                                         "(cpf, oracle|oracle, cpf)"):
+        contact.make_localizer("kalman", GRID, ROBOT)
     with pytest.raises(ValueError, match="joint_speed=-1.0: must be > 0"):
         sim.GeometricConfig(joint_speed=-1.0)
 

@@ -1,0 +1,14 @@
+"""The UR10e hardware backend (`backend=rtde`, through ur-rtde), its offline replay
+(`backend=replay`) and the loopback controller emulator that dry-runs them.
+
+    emu = EmulatorProcess(EmulatorConfig(host=free_loopback_host()), boxes=scene.emulator_boxes())
+    backend = sim.make_backend("rtde", grid, robot, RTDEConfig(host=emu.config.host))
+
+The backend modules import ur-rtde only when they connect; install it with
+`pip install 'blindjax[hardware]'`.
+"""
+
+from blindjax.hardware.config import ReplayConfig, RTDEConfig
+from blindjax.hardware.signal_log import SignalLog, read_log
+
+__all__ = ["RTDEConfig", "ReplayConfig", "SignalLog", "read_log"]

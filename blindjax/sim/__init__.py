@@ -16,6 +16,24 @@ BACKENDS.register("mjx", MjxBackend, MjxConfig,
                   "MJX physics: torque controller, sensor noise, model error, momentum observer")
 
 
+def _rtde(grid, robot, config):
+    from blindjax.hardware.rtde_backend import RTDEBackend  # ur-rtde only where it is used
+
+    return RTDEBackend(grid, robot, config)
+
+
+def _replay(grid, robot, config):
+    from blindjax.hardware.replay import ReplayBackend
+
+    return ReplayBackend(grid, robot, config)
+
+
+from blindjax.hardware.config import ReplayConfig, RTDEConfig  # noqa: E402 (after sim's own modules)
+
+BACKENDS.register("rtde", _rtde, RTDEConfig, "a real UR10e (or the emulator) through ur-rtde, one scene")
+BACKENDS.register("replay", _replay, ReplayConfig, "an rtde trial's signal log re-run offline")
+
+
 def make_backend(name: str, grid, robot, config=None) -> Executor:
     """The registered backend `name` for this grid and robot (config: its settings
     dataclass; None = the defaults)."""

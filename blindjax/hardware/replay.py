@@ -1,0 +1,144 @@
+"""`backend=replay log=PATH`: a logged rtde trial re-run offline.
+
+Each call returns the next logged execution, recomputed from the raw signals alone: the
+momentum observer (`ReplayConfig.observer_gain`/`observer_threshold`, restarted at each edge's first sample as online,
+samples the client missed held as online) decides where the contact was detected, q_col is the
+logged configuration there and the window ends at rest, so a different observer setting
+can be tried on a real trial; the loop's `contact=` stage then re-runs the filter on it. The
+planner must plan the same path as in the trial (same seed, same settings): a different one
+is an error naming both.
+
+    calls = replay_log(path, robot)      # [ReplayedCall], without the loop
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from blindjax.contact.observer import arm_dynamics, run_observer
+from blindjax.hardware.config import ReplayConfig, observer_config
+from blindjax.hardware.signal_log import read_log
+from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+
+
+@dataclasses.dataclass(frozen=True)
+class ReplayedCall:
+    """One logged execution re-run. path (L, 6); contact; failed_edge (-1 none); detect_index
+    into the call's samples (-1 none); q_col (6,); residual (N, 6) offline; logged_residual
+    (N, 6) online; t, q, qd, tau (N,)/(N, 6) the raw samples; exec_s; path_length."""
+
+    path: np.ndarray
+    contact: bool
+    failed_edge: int
+    detect_index: int
+    q_col: np.ndarray
+    residual: np.ndarray
+    logged_residual: np.ndarray
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    edge: np.ndarray
+    exec_s: float
+    path_length: float
+
+
+def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedCall]:
+    """Every call of the trial logged at `log`, re-run with `config`'s observer."""
+    config = ReplayConfig(log=str(log)) if config is None else config
+    samples, events = read_log(log)
+    observer = observer_config(config)
+    dyn = arm_dynamics(robot, timestep=observer.dt)
+    thr = np.asarray(observer.threshold)
+    out = []
+    for ev in (e for e in events if e["kind"] == "call"):
+        call = ev["call"]
+        path = np.asarray(ev["path"])
+        mine = samples["call"] == call
+        t, q, qd, tau, edge = (samples[k][mine] for k in ("t", "q", "qd", "tau", "edge"))
+        res = np.zeros_like(q)
+        for e in np.unique(edge):
+            idx = np.flatnonzero(edge == e)
+            # samples the online client missed are held, as online: repeat each by its gap
+            reps = np.ones(len(idx), np.int64)
+            reps[1:] = np.clip(np.round(np.diff(t[idx]) / observer.dt), 1, 50)
+            held = [np.repeat(x[idx], reps, axis=0) for x in (q, qd, tau)]
+            r, _ = run_observer(dyn, observer, *held)
+            res[idx] = np.asarray(r)[np.cumsum(reps) - 1]
+        fired = np.flatnonzero(np.any(np.abs(res) > thr, -1))
+        detect = int(fired[0]) if len(fired) else -1
+        contact = detect >= 0
+        out.append(ReplayedCall(
+            path=path, contact=contact, failed_edge=int(edge[detect]) if contact else -1,
+            detect_index=detect, q_col=q[detect] if contact else path[-1], residual=res,
+            logged_residual=samples["r"][mine], t=t, q=q, qd=qd, tau=tau, edge=edge,
+            exec_s=float(t[-1] - t[0]) if len(t) else 0.0,
+            path_length=float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=-1))) if len(t) else 0.0))
+    return out
+
+
+class ReplayBackend:
+    """`backend=replay` (module docstring); B = 1 as the trial it replays."""
+
+    name = "replay"
+    iteration_overhead_s = 0.0
+
+    def __init__(self, grid, robot, config: ReplayConfig | None = None):
+        config = ReplayConfig() if config is None else config
+        if not config.log:
+            raise ValueError("backend=replay needs log=PATH, the directory of an rtde trial's signal log")
+        self.grid, self.robot, self.config = grid, robot, config
+        self.calls = replay_log(config.log, robot, config)
+        self._next = 0
+
+    def world_of(self, scenes):
+        del scenes
+        return None
+
+    def __call__(self, paths, n_vertices, world, keys) -> Execution:
+        from blindjax.world.swept import certified_free
+
+        del world, keys
+        paths = np.asarray(paths)
+        if paths.ndim != 3 or paths.shape[0] != 1:
+            raise ValueError(f"backend=replay replays one scene: paths must be (1, L, 6), got {paths.shape}")
+        if self._next >= len(self.calls):
+            raise ValueError(f"the log {self.config.log} holds {len(self.calls)} executions; "
+                             f"the loop asked for execution {self._next + 1}")
+        rc = self.calls[self._next]
+        n = int(np.asarray(n_vertices).reshape(-1)[0])
+        planned = paths[0, :max(n, 1)]
+        if planned.shape != rc.path.shape or not np.allclose(planned, rc.path, atol=1e-4):
+            raise ValueError(f"execution {self._next + 1}: the planner's path {np.round(planned, 4).tolist()} "
+                             f"is not the logged one {np.round(rc.path, 4).tolist()} (replay with the "
+                             f"trial's seed and settings)")
+        self._next += 1
+        n_done = rc.failed_edge if rc.contact else len(rc.path) - 1
+        if rc.contact:
+            after = np.flatnonzero(np.arange(len(rc.t)) >= rc.detect_index)
+            rest = after[np.max(np.abs(rc.qd[after]), -1) < 0.01]
+            last = int(rest[0]) if len(rest) else len(rc.t) - 1
+        else:
+            last = len(rc.t) - 1
+        lo = max(0, last + 1 - self.config.window)
+        f32 = lambda x: jnp.asarray(np.asarray(x), jnp.float32)  # noqa: E731
+        signals = JointSignals(t=f32(rc.t[lo:last + 1] - rc.t[lo]), q=f32(rc.q[lo:last + 1]),
+                               qd=f32(rc.qd[lo:last + 1]), tau=f32(rc.tau[lo:last + 1]),
+                               residual=f32(rc.residual[lo:last + 1])) if len(rc.t) else JointSignals.empty()
+        q_end = rc.path[rc.failed_edge] if rc.contact else rc.path[-1]
+        free = certified_free(self.grid, self.robot, rc.path, n_done) if len(rc.path) > 1 else \
+            jnp.zeros(self.grid.shape, bool)
+        ex = Execution(
+            reached=jnp.bool_(not rc.contact), contact=jnp.bool_(rc.contact), n_done=jnp.int32(n_done),
+            failed_edge=jnp.int32(rc.failed_edge), q_col=f32(rc.q_col), q_end=f32(q_end),
+            exec_s=jnp.float32(rc.exec_s), path_length=jnp.float32(rc.path_length), free=free,
+            signals=signals, truth=ExecutionTruth(contact_point=jnp.zeros(3, jnp.float32),
+                                                  contact_link=jnp.int32(-1), first_link=jnp.int32(99)))
+        return jax.tree.map(lambda x: jnp.asarray(x)[None], ex)
+
+
+__all__ = ["ReplayBackend", "ReplayConfig", "ReplayedCall", "replay_log"]

@@ -157,16 +157,16 @@ def test_wrong_type_in_override_fails(override, key, says):
 def test_unknown_group_option_lists_the_choices():
     with pytest.raises(Exception, match=r"Could not find 'planner/astar'(.|\n)*cmax"):
         compose_conf(["planner=astar"])
-    with pytest.raises(Exception, match=r"Could not find 'predictor/cnn'(.|\n)*none"):
-        compose_conf(["predictor=cnn"])
+    with pytest.raises(Exception, match=r"Could not find 'predictor/gpt'(.|\n)*cnn(.|\n)*none"):
+        compose_conf(["predictor=gpt"])
 
 
 @pytest.mark.parametrize("override, says", [
     ("planner.name=astar", "config key planner.name='astar': must be one of chs, cmax, wunknown"),
     ("domain.name=kitchen", "unknown scene domain 'kitchen'; valid domains: "),
-    ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric"),
-    ("contact.name=cpf", "unknown contact localizer 'cpf'; registered: oracle"),
-    ("predictor.name=cnn", "unknown predictor 'cnn'; registered: none"),
+    ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric, mjx"),
+    ("contact.name=kalman", "unknown contact localizer 'kalman'; registered: cpf, oracle"),
+    ("predictor.name=gpt", "unknown predictor 'gpt'; registered: cnn, diffusion, none"),
 ])
 def test_an_unknown_stage_name_lists_the_registered_ones(override, says):
     with pytest.raises(ValueError, match=says.replace("(", r"\(")):

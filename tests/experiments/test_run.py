@@ -79,8 +79,9 @@ def test_a_killed_job_resumes_without_losing_or_duplicating(tmp_path):
 
 
 def test_unregistered_stage_and_bad_override_are_clear_errors(tmp_path):
-    with pytest.raises(ValueError, match="unknown predictor 'cnn'; registered: none"):
-        R.Job(spec_for(tmp_path, "predictor.name=cnn"))
+    with pytest.raises(ValueError, match="unknown predictor 'gpt'; registered: cnn, diffusion, "
+                                         "none"):
+        R.Job(spec_for(tmp_path, "predictor.name=gpt"))
     proc = subprocess.run([sys.executable, "-m", "experiments.run", "~experiment",
                            "loop.eps=fast"], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode != 0 and "loop.eps" in proc.stderr

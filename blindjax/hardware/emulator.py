@@ -606,18 +606,23 @@ def free_loopback_host(ports=(30004, 29999, 30003), tries: int = 64) -> str:
 
 
 def main(argv=None):
+    """`python -m blindjax.hardware.emulator [scene=PATH] [host=127.0.0.1]` (key=value, as the
+    runner's overrides; --scene/--host also work). Serves until Ctrl-C."""
+    import sys
+
     from blindjax.hardware.scene import load_scene
 
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    argv = sys.argv[1:] if argv is None else argv
+    args = [f"--{a}" if "=" in a and not a.startswith("-") else a for a in argv]
+    ap = argparse.ArgumentParser(description="loopback UR controller emulator")
     ap.add_argument("--host", default="127.0.0.1")
     ap.add_argument("--scene", default=None, help="scene YAML (blindjax.hardware.scene)")
-    args = ap.parse_args([a.replace("scene=", "--scene=").replace("host=", "--host=") for a in (argv or [])]
-                         if argv else None)
-    scene = load_scene(args.scene) if args.scene else None
-    cfg = EmulatorConfig(host=args.host, q_start=tuple(scene.q_start) if scene else EmulatorConfig.q_start)
-    emu = ControllerEmulator(cfg, boxes=scene.emulator_boxes() if scene else ())
-    emu.start()
-    print(f"controller emulator on {args.host} (RTDE 30004, dashboard 29999, script 30003); Ctrl-C stops")
+    ns = ap.parse_args(args)
+    scene = load_scene(ns.scene) if ns.scene else None
+    cfg = EmulatorConfig(host=ns.host, **({"q_start": scene.q_start} if scene else {}))
+    emu = ControllerEmulator(cfg, boxes=scene.emulator_boxes() if scene else ()).start()
+    print(f"controller emulator on {ns.host}: RTDE 30004, dashboard 29999, script 30003"
+          f"{'; scene ' + ns.scene if scene else ''}; Ctrl-C stops", flush=True)
     try:
         while True:
             time.sleep(1.0)

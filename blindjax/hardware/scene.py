@@ -1,0 +1,128 @@
+"""A real scene, as a YAML file: what is known before the arm moves.
+
+The real world has no scene generator. The file gives, in the robot's base frame (m, rad):
+
+    domain: shelf                  # whose grid, lattice and planner settings the loop uses
+    known:                         # the cabinet's known parts (walls, shelves): boxes
+      - {center: [0.7, 0.0, 0.30], half_extents: [0.20, 0.40, 0.01]}
+    unknown: {lo: [0.5, -0.4, 0.31], hi: [0.9, 0.4, 0.80]}   # the region inside the cabinet
+    q_start: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
+    q_goal:  [0.4, -1.40, 1.50, -1.67, -1.57, 0.0]
+    emulator_obstacles:            # dry runs only: what the emulator puts in the unknown region
+      - {center: [0.6, 0.1, 0.5], half_extents: [0.05, 0.05, 0.05]}
+
+`load_scene` validates it before anything moves: joint limits of q_start / q_goal, the
+workspace (`RTDEConfig`'s box and reach) at both, the unknown region inside the workspace,
+and neither configuration colliding with a known box (the robot's collision spheres against
+the boxes' exact signed distance).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import pathlib
+
+import jax.numpy as jnp
+import numpy as np
+import yaml
+
+from blindjax.hardware.config import RTDEConfig
+from blindjax.world import primitives as prim
+
+
+class SceneError(ValueError):
+    """A scene file that is malformed or unsafe; the message names the file and the field."""
+
+
+@dataclasses.dataclass(frozen=True)
+class HardwareScene:
+    """domain: str. known: tuple of boxes {center (3,), half_extents (3,)}. unknown_lo/hi:
+    (3,) the unknown region's corners. q_start, q_goal: (6,). emulator_obstacles: boxes.
+    source: the file it came from."""
+
+    domain: str
+    known: tuple
+    unknown_lo: tuple
+    unknown_hi: tuple
+    q_start: tuple
+    q_goal: tuple
+    emulator_obstacles: tuple = ()
+    source: str = ""
+
+    def known_primitives(self) -> prim.Primitives:
+        if not self.known:
+            return prim.empty(0)
+        return prim.box(np.array([b["center"] for b in self.known]), None,
+                        np.array([b["half_extents"] for b in self.known]))
+
+    def emulator_boxes(self) -> list[dict]:
+        """Every box the emulator's MuJoCo world holds: the known ones and the hidden ones."""
+        return [dict(b) for b in self.known + self.emulator_obstacles]
+
+
+def _vector(src, data, key, n):
+    if key not in data:
+        raise SceneError(f"{src}: missing '{key}'")
+    arr = np.asarray(data[key], np.float64)
+    if arr.shape != (n,) or not np.all(np.isfinite(arr)):
+        raise SceneError(f"{src}: '{key}' must be {n} finite numbers, got {data[key]!r}")
+    return tuple(float(x) for x in arr)
+
+
+def _boxes(src, data, key):
+    out = []
+    for i, b in enumerate(data.get(key) or ()):
+        if not isinstance(b, dict):
+            raise SceneError(f"{src}: {key}[{i}] must be a mapping with center and half_extents")
+        c = _vector(src, b, "center", 3)
+        h = _vector(src, b, "half_extents", 3)
+        if min(h) <= 0:
+            raise SceneError(f"{src}: {key}[{i}].half_extents must be > 0, got {list(h)}")
+        out.append({"center": list(c), "half_extents": list(h)})
+    return tuple(out)
+
+
+def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareScene:
+    """The validated scene of the YAML file at `path` (module docstring); SceneError otherwise."""
+    from blindjax.hardware.rtde_backend import PathRefused, check_path
+    from blindjax.robot import link_spheres, ur10e
+
+    robot = ur10e() if robot is None else robot
+    limits = RTDEConfig() if limits is None else limits
+    src = str(path)
+    p = pathlib.Path(path)
+    if not p.is_file():
+        raise SceneError(f"scene file {src} does not exist")
+    data = yaml.safe_load(p.read_text()) or {}
+    if not isinstance(data, dict):
+        raise SceneError(f"{src}: the scene must be a mapping")
+    unknown = data.get("unknown") or {}
+    scene = HardwareScene(
+        domain=str(data.get("domain", "shelf")), known=_boxes(src, data, "known"),
+        unknown_lo=_vector(src, unknown, "lo", 3), unknown_hi=_vector(src, unknown, "hi", 3),
+        q_start=_vector(src, data, "q_start", 6), q_goal=_vector(src, data, "q_goal", 6),
+        emulator_obstacles=_boxes(src, data, "emulator_obstacles"), source=src)
+    lo, hi = np.asarray(scene.unknown_lo), np.asarray(scene.unknown_hi)
+    if not np.all(lo < hi):
+        raise SceneError(f"{src}: unknown.lo {list(lo)} must be below unknown.hi {list(hi)}")
+    if np.any(lo < limits.workspace_lo) or np.any(hi > limits.workspace_hi):
+        raise SceneError(f"{src}: the unknown region {list(lo)}..{list(hi)} leaves the workspace "
+                         f"{list(limits.workspace_lo)}..{list(limits.workspace_hi)}")
+    known = scene.known_primitives()
+    for name in ("q_start", "q_goal"):
+        q = np.asarray(getattr(scene, name))
+        try:
+            check_path(robot, limits, np.stack([q, q]))
+        except PathRefused as err:
+            raise SceneError(f"{src}: {name} {list(q)} is refused: {err}") from None
+        if known.n:
+            spheres = np.asarray(link_spheres(robot, jnp.asarray(q, jnp.float32)))
+            d = np.asarray(prim.signed_distance(known, spheres[:, :3])) - spheres[:, 3:4]
+            if np.min(d) < 0:
+                s, b = np.unravel_index(np.argmin(d), d.shape)
+                raise SceneError(f"{src}: {name} collides with known box {b} "
+                                 f"({scene.known[b]}): sphere {s} penetrates {-np.min(d):.3f} m")
+    return scene
+
+
+__all__ = ["HardwareScene", "SceneError", "load_scene"]

@@ -1,0 +1,49 @@
+"""Scene files: the example loads; unsafe or malformed scenes are refused naming the field."""
+
+import pathlib
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+import yaml
+
+from blindjax.hardware.scene import SceneError, load_scene
+from blindjax.robot import link_frames, ur10e
+
+EXAMPLE = pathlib.Path(__file__).resolve().parents[2] / "conf" / "scene" / "emulator_shelf.yaml"
+
+
+def _write(tmp_path, **changes):
+    data = yaml.safe_load(EXAMPLE.read_text())
+    data.update(changes)
+    path = tmp_path / "scene.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+def test_example_scene_loads_and_hides_its_box_on_the_sweep():
+    scene = load_scene(EXAMPLE)
+    assert scene.domain == "shelf" and len(scene.emulator_boxes()) == 2
+    # the hidden box sits where wrist 2 is after a 0.35 rad base turn (forward kinematics)
+    q = np.array(scene.q_start)
+    q[0] += 0.35
+    wrist = np.asarray(link_frames(ur10e(), jnp.asarray(q, jnp.float32)))[5, :3, 3]
+    np.testing.assert_allclose(scene.emulator_obstacles[0]["center"], wrist, atol=2e-3)
+
+
+def test_a_start_inside_a_known_box_is_refused(tmp_path):
+    wrist = np.asarray(link_frames(ur10e(), jnp.asarray(load_scene(EXAMPLE).q_start, jnp.float32)))[5, :3, 3]
+    path = _write(tmp_path, known=[{"center": wrist.tolist(), "half_extents": [0.05, 0.05, 0.05]}])
+    with pytest.raises(SceneError, match="q_start collides with known box 0"):
+        load_scene(path)
+
+
+def test_out_of_range_goal_missing_field_and_bad_region_are_refused(tmp_path):
+    with pytest.raises(SceneError, match="q_goal .* outside the joint limits"):
+        load_scene(_write(tmp_path, q_goal=[0.0, -1.57, 3.5, -1.57, -1.57, 0.0]))
+    with pytest.raises(SceneError, match="'q_start' must be 6 finite numbers"):
+        load_scene(_write(tmp_path, q_start=[0.0, 1.0]))
+    with pytest.raises(SceneError, match="unknown.lo .* must be below"):
+        load_scene(_write(tmp_path, unknown={"lo": [0, 0, 1], "hi": [1, 1, 0.5]}))
+    with pytest.raises(SceneError, match="does not exist"):
+        load_scene(tmp_path / "nope.yaml")

@@ -85,6 +85,7 @@ class ReplayBackend:
     """`backend=replay` (module docstring); B = 1 as the trial it replays."""
 
     name = "replay"
+    records_signals = True
     iteration_overhead_s = 0.0
 
     def __init__(self, grid, robot, config: ReplayConfig | None = None):

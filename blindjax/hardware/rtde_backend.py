@@ -121,6 +121,7 @@ class RTDEBackend:
     `log_dir` is this instance's log directory."""
 
     name = "rtde"
+    records_signals = True
     iteration_overhead_s = 0.0
 
     def __init__(self, grid, robot, config: RTDEConfig | None = None):

@@ -45,7 +45,8 @@ def _slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")[:40]
 
 
-def _timed(fn, *args, repeats=5):
+def timed(fn, *args, repeats: int = 5) -> float:
+    """Median seconds of `repeats` calls after one warm-up (synchronised on the outputs)."""
     jax.block_until_ready(fn(*args))
     times = []
     for _ in range(repeats):
@@ -84,7 +85,7 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
         q0 = np.asarray(sc.q_goal[0]) + rng.normal(0, 0.3, (b, 6))
         q1 = q0 + rng.normal(0, 0.02, (b, 6))
         fn = jax.jit(lambda a, c: world.edge_collision(grid, dist, robot, a, c, n_samples=n))
-        t = _timed(fn, jnp.asarray(q0, jnp.float32), jnp.asarray(q1, jnp.float32))
+        t = timed(fn, jnp.asarray(q0, jnp.float32), jnp.asarray(q1, jnp.float32))
         rows.append({"batch": b, "edge_tests_per_s": b / t, "edge_test_batch_ms": 1e3 * t})
         print(rows[-1], flush=True)
         write_bench("world", record, echo=False)
@@ -285,7 +286,7 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
         data = hypotheses(sc.grid, robot, task, true_dist, n_k, jax.random.key(n_k))
         data = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
         rows.append({"n_kappa": n_k, "voxel_slots": data.kappa_idx.shape[-2],
-                     "edge_cost_ms": 1e3 * _timed(edge_cost, data, *args)})
+                     "edge_cost_ms": 1e3 * timed(edge_cost, data, *args)})
     return write_bench(f"plan_step_{domain}", {
         "domain": domain, "batch": batch, "pop_batch": pop_batch, "edges_per_scene": m,
         "note": "one call of the edge cost on a step's successors (no search); the sets are "

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import time
 
 import jax
 import jax.numpy as jnp
@@ -23,18 +22,7 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax.contact.cpf import CPFConfig, filter_estimate
-from experiments.bench import write_bench
-
-
-def timed(fn, *args, repeats: int = 5) -> float:
-    """Median seconds of `repeats` calls after one warm-up (synchronised on the outputs)."""
-    jax.block_until_ready(fn(*args))
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        jax.block_until_ready(fn(*args))
-        times.append(time.perf_counter() - t)
-    return float(np.median(times))
+from experiments.bench import timed, write_bench
 
 
 def wrist_contacts(robot, n: int, seed: int = 0):

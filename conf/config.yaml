@@ -15,6 +15,7 @@ defaults:
   - predictor: none
   - backend: geometric
   - contact: oracle
+  - scene: null         # scene=<name>: a real scene, conf/scene/<name>.yaml (backend=rtde|replay)
   - _self_
   # Presets come after _self_ so that they can override the top-level values below. The
   # default preset is the quickstart; `experiment=table1` picks the paper's sweep instead.

@@ -108,6 +108,11 @@ def domain_schema_of(cls, schema_name: str) -> type:
 
 
 @dataclass
+class RobotSchema:
+    host: Optional[str] = None  # backend=rtde: the controller's address (robot.host=...)
+
+
+@dataclass
 class Config:
     domain: Any = MISSING
     planner: Any = MISSING
@@ -120,6 +125,8 @@ class Config:
     devices: Optional[int] = None
     loop: LoopSchema = field(default_factory=LoopSchema)
     output_dir: str = "${hydra:runtime.output_dir}"
+    scene: Any = None  # scene=<name>: conf/scene/<name>.yaml, a real scene (blindjax.hardware.scene)
+    robot: RobotSchema = field(default_factory=RobotSchema)
 
 
 def register_configs() -> None:
@@ -174,6 +181,7 @@ class RunSpec:
     backend: StageSpec
     contact: StageSpec
     predictor: StageSpec
+    scene: Any = None  # a real scene's mapping (blindjax.hardware.scene) or None: sampled scenes
 
     @property
     def planner(self) -> str:
@@ -183,6 +191,11 @@ class RunSpec:
 def _check(ok: bool, key: str, value: Any, need: str) -> None:
     if not ok:
         raise ValueError(f"config key {key}={value!r}: must be {need}")
+
+
+def _plain_mapping(node):
+    """A config node as plain dicts and lists (a scene file's content)."""
+    return OmegaConf.to_container(node, resolve=True) if isinstance(node, DictConfig) else node
 
 
 def _plain(value):
@@ -255,12 +268,18 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
            ">= 1 or null (every local device)")
     domain_config = _domain_config(cfg.domain)
     cost = _build(CostConfig, cfg.planner, "planner", rename={"planner": "name"})
+    backend = _stage("backend", cfg.backend)
+    if cfg.robot.host is not None:
+        _check(hasattr(backend.config, "host"), "robot.host", cfg.robot.host,
+               f"used with a backend that has a host (backend=rtde), not backend={backend.name}")
+        backend = StageSpec(backend.name, dataclasses.replace(backend.config, host=str(cfg.robot.host)))
     return RunSpec(
         seed=int(cfg.seed), n_scenes=int(cfg.n_scenes), batch_size=int(cfg.batch_size),
         devices=None if cfg.devices is None else int(cfg.devices), output_dir=cfg.output_dir,
         domain=str(cfg.domain.name), domain_config=domain_config, loop=_build(LoopConfig, cfg.loop, "loop", cost=cost),
-        backend=_stage("backend", cfg.backend), contact=_stage("contact", cfg.contact),
-        predictor=_stage("predictor", cfg.predictor))
+        backend=backend, contact=_stage("contact", cfg.contact),
+        predictor=_stage("predictor", cfg.predictor),
+        scene=None if cfg.scene is None else _plain_mapping(cfg.scene))
 
 
 def resume_key(spec: RunSpec) -> dict[str, Any]:

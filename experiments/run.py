@@ -58,6 +58,11 @@ class Job:
         domain = scene_lib.get_domain(spec.domain)
         self.grid = domain.grid()
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
+        self.hardware_task = None
+        if spec.scene is not None:  # a real scene (backend=rtde / replay): one trial at a time
+            from blindjax.hardware.scene import load_scene, scene_task
+
+            self.hardware_task, offset, shape = scene_task(load_scene(spec.scene), self.grid)
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
         self.executor = sim.make_backend(spec.backend.name, self.grid, self.robot,
                                          spec.backend.config)
@@ -113,10 +118,17 @@ class Job:
 
     def run_batch(self, indices: list[int], progress=None) -> list[dict]:
         t0 = time.perf_counter()
-        seeds, scenes = self.scenes_for(indices)
-        tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
-        m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
-                          progress=progress)
+        if self.hardware_task is not None:
+            if len(indices) != 1:
+                raise ValueError("scene= runs one trial at a time: batch_size=1")
+            seeds = [scene_seed(self.spec.seed, indices[0], 0)]
+            m = self.loop.run(self.hardware_task, self.executor.world_of(None), np.asarray(seeds),
+                              progress=progress)
+        else:
+            seeds, scenes = self.scenes_for(indices)
+            tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
+            m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
+                              progress=progress)
         wall = time.perf_counter() - t0
         s = self.spec
         rows = []
@@ -144,12 +156,14 @@ def run_job(spec: RunSpec, progress: bool = True):
         label = f"{spec.domain}/{spec.planner}+{spec.predictor.name}"
         with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
                   unit="scene", disable=not progress) as bar:
-            for k in range(0, len(todo), spec.batch_size):
-                batch = todo[k:k + spec.batch_size]
+            batch_size = 1 if spec.scene is not None else spec.batch_size
+            for k in range(0, len(todo), batch_size):
+                batch = todo[k:k + batch_size]
                 store.append(job.run_batch(batch, progress=lambda it, st: bar.set_postfix(
                     iteration=it + 1, active=st["active"], plan_s=f"{st['plan_s']:.2f}",
                     plan_failed=st["plan_failed"])))
                 bar.update(len(batch))
+        getattr(job.executor, "close", lambda: None)()  # a real arm's connection
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)
     print(f"{spec.domain} {spec.planner}+{spec.predictor.name}: "

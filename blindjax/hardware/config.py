@@ -17,7 +17,8 @@ class RTDEConfig:
     """host: the controller's address. joint_speed (rad/s), joint_accel (rad/s²): the moveJ
     profile (cautious; refused above max_joint_speed or the UR10e's limits). workspace_lo/hi:
     (3,) box in the base frame every joint origin must stay in (m); max_reach: distance from
-    the base axis (m). check_samples: samples per edge for the workspace check.
+    the base axis (m); the default floor z = -0.72 m is the bottom of the domains' grid (the
+    arm is mounted above the cabinet, as in the paper): set your cell's. check_samples: samples per edge for the workspace check.
     torque_signal: one of TORQUE_SIGNALS (`rtde_backend`'s docstring). observer_gain,
     observer_threshold: (6,) the momentum observer's K_O and thresholds (empty: ObserverConfig's).
     window: residual samples kept for the filter. watchdog_s: longest gap between samples.
@@ -30,7 +31,7 @@ class RTDEConfig:
     joint_speed: float = 0.3
     joint_accel: float = 1.0
     max_joint_speed: float = 1.0
-    workspace_lo: tuple[float, float, float] = (-1.4, -1.4, -0.05)
+    workspace_lo: tuple[float, float, float] = (-1.4, -1.4, -0.72)
     workspace_hi: tuple[float, float, float] = (1.4, 1.4, 1.6)
     max_reach: float = 1.35
     check_samples: int = 8

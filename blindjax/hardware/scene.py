@@ -29,6 +29,8 @@ import yaml
 from blindjax.hardware.config import RTDEConfig
 from blindjax.world import primitives as prim
 
+SCENE_DIR = pathlib.Path(__file__).resolve().parents[2] / "conf" / "scene"
+
 
 class SceneError(ValueError):
     """A scene file that is malformed or unsafe; the message names the file and the field."""
@@ -83,17 +85,23 @@ def _boxes(src, data, key):
 
 
 def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareScene:
-    """The validated scene of the YAML file at `path` (module docstring); SceneError otherwise."""
+    """The validated scene (module docstring) of a YAML file, of a name in `conf/scene/`, or of
+    an already-parsed mapping (the runner's `scene=<name>`); SceneError otherwise."""
     from blindjax.hardware.rtde_backend import PathRefused, check_path
     from blindjax.robot import link_spheres, ur10e
 
     robot = ur10e() if robot is None else robot
     limits = RTDEConfig() if limits is None else limits
-    src = str(path)
-    p = pathlib.Path(path)
-    if not p.is_file():
-        raise SceneError(f"scene file {src} does not exist")
-    data = yaml.safe_load(p.read_text()) or {}
+    if isinstance(path, dict):
+        src, data = str(path.get("name", "<scene mapping>")), path
+    else:
+        src = str(path)
+        p = pathlib.Path(path)
+        if not p.is_file() and (SCENE_DIR / f"{path}.yaml").is_file():
+            p = SCENE_DIR / f"{path}.yaml"
+        if not p.is_file():
+            raise SceneError(f"scene file {src} does not exist (nor {SCENE_DIR}/{src}.yaml)")
+        data = yaml.safe_load(p.read_text()) or {}
     if not isinstance(data, dict):
         raise SceneError(f"{src}: the scene must be a mapping")
     unknown = data.get("unknown") or {}
@@ -125,4 +133,34 @@ def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareSc
     return scene
 
 
-__all__ = ["HardwareScene", "SceneError", "load_scene"]
+def scene_task(scene: HardwareScene, grid):
+    """(Task with B = 1, unknown_offset, unknown_shape) of a scene on the domain's grid: the
+    known boxes rasterized into the known occupancy (an empty partial map otherwise), the
+    unknown region as whole voxels, widened to multiples of 8 (the loop's crop). Raises
+    SceneError when the region leaves the grid."""
+    from blindjax.loop import Task
+    from blindjax.world.distance import distance_field
+
+    origin, size = np.asarray(grid.origin, np.float64), float(grid.voxel_size)
+    shape = np.asarray(grid.shape)
+    lo = np.floor((np.asarray(scene.unknown_lo) - origin) / size + 1e-3).astype(int)  # float32 grid
+    hi = np.ceil((np.asarray(scene.unknown_hi) - origin) / size - 1e-3).astype(int)
+    n = -(-(hi - lo) // 8) * 8
+    lo = np.minimum(lo, shape - n)
+    if np.any(lo < 0) or np.any(lo + n > shape):
+        raise SceneError(f"{scene.source}: the unknown region {list(scene.unknown_lo)}.."
+                         f"{list(scene.unknown_hi)} leaves the {scene.domain} grid "
+                         f"{origin.tolist()} + {shape.tolist()} x {size} m")
+    known = np.array(prim.rasterize(grid, scene.known_primitives())) if scene.known else \
+        np.zeros(grid.shape, bool)
+    unknown = np.zeros(grid.shape, bool)
+    unknown[lo[0]:lo[0] + n[0], lo[1]:lo[1] + n[1], lo[2]:lo[2] + n[2]] = True
+    known &= ~unknown
+    task = Task(known_dist=distance_field(grid, jnp.asarray(known))[None],
+                unknown=jnp.asarray(unknown),
+                q_start=jnp.asarray([scene.q_start], jnp.float32),
+                q_goal=jnp.asarray([scene.q_goal], jnp.float32))
+    return task, tuple(int(x) for x in lo), tuple(int(x) for x in n)
+
+
+__all__ = ["HardwareScene", "SceneError", "load_scene", "scene_task"]

@@ -26,3 +26,12 @@ def test_unsafe_settings_are_refused_naming_the_field():
         RTDEConfig(torque_signal="actual_joint_torques")  # no such RTDE field
     with pytest.raises(ConfigError, match="threshold"):
         RTDEConfig(observer_threshold=(1.0, 1.0, 1.0, 1.0, 1.0, -1.0))
+
+
+def test_robot_host_and_scene_reach_the_run_spec():
+    spec = _spec("backend=rtde", "robot.host=127.0.0.5", "scene=emulator_shelf")
+    assert spec.backend.config.host == "127.0.0.5"
+    assert spec.scene["q_goal"] == [0.6, -1.57, 1.57, -1.57, -1.57, 0.0]  # the file's content
+    assert _spec().scene is None
+    with pytest.raises(ValueError, match="robot.host"):
+        _spec("backend=geometric", "robot.host=127.0.0.5")

@@ -66,7 +66,7 @@ def emulator_with(tmp_path):
 def test_limits_refuse_a_path_before_any_command(emulator_with):
     emu, backend = emulator_with()
     beyond_joint = np.stack([Q0, Q0 + np.array([0, 0, 3.3, 0, 0, 0])])  # elbow past π
-    into_floor = np.stack([Q0, np.array([0.0, 0.0, 1.57, -1.57, -1.57, 0.0]) + [0, 0.6, 0, 0, 0, 0]])
+    into_floor = np.stack([Q0, np.array([0.0, 1.2, 0.5, 0.0, 0.0, 0.0])])
     with pytest.raises(PathRefused, match="joint 3.*outside the joint limits"):
         _run(backend, beyond_joint)
     with pytest.raises(PathRefused, match="leaves the workspace"):
@@ -79,12 +79,14 @@ def test_limits_refuse_a_path_before_any_command(emulator_with):
 
 
 def test_check_path_workspace_matches_forward_kinematics():
-    # Shoulder lowered: DH frame 2 (the elbow) goes below the base; z from the DH closed form.
-    q = np.array([0.0, 0.6, 0.0, 0.0, 0.0, 0.0])
-    z_elbow = 0.1807 - 0.6127 * np.sin(0.6)  # d1 + a2 sin(q2), a2 = -0.6127
-    with pytest.raises(PathRefused, match=rf"DH frame 2's origin \[.*, {z_elbow:.3f}\]"):
+    # Shoulder and elbow lowered: DH frame 3 (wrist 1) goes below the floor, frame 2 does not;
+    # z from the DH closed form d1 + a2 sin(q2) + a3 sin(q2 + q3) (a2, a3 < 0).
+    q = np.array([0.0, 1.2, 0.5, 0.0, 0.0, 0.0])
+    z_wrist = 0.1807 - 0.6127 * np.sin(1.2) - 0.57155 * np.sin(1.7)
+    assert 0.1807 - 0.6127 * np.sin(1.2) > -0.72 > z_wrist
+    with pytest.raises(PathRefused, match=rf"DH frame 3's origin \[.*, {z_wrist:.3f}\]"):
         check_path(ROBOT, RTDEConfig(), np.stack([q, q]))
-    check_path(ROBOT, RTDEConfig(workspace_lo=(-1.4, -1.4, -0.9)), np.stack([q, q]))
+    check_path(ROBOT, RTDEConfig(workspace_lo=(-1.4, -1.4, -1.0)), np.stack([q, q]))
 
 
 def test_contact_is_detected_stopped_and_retracted(emulator_with):

@@ -47,3 +47,18 @@ def test_out_of_range_goal_missing_field_and_bad_region_are_refused(tmp_path):
         load_scene(_write(tmp_path, unknown={"lo": [0, 0, 1], "hi": [1, 1, 0.5]}))
     with pytest.raises(SceneError, match="does not exist"):
         load_scene(tmp_path / "nope.yaml")
+
+
+def test_scene_file_of_a_sampled_scene_gives_that_scenes_task():
+    # conf/scene/emulator_shelf_seed1.yaml was written from the shelf scene of seed 1: its known
+    # boxes rasterized on the domain grid are that scene's known occupancy, voxel for voxel,
+    # and its unknown region is the domain's.
+    from blindjax.hardware.scene import scene_task
+    from blindjax.world import scenes as scene_lib
+
+    path = EXAMPLE.with_name("emulator_shelf_seed1.yaml")
+    sampled = scene_lib.sample_seeds("shelf", np.asarray([1], np.uint32))
+    task, offset, shape = scene_task(load_scene(path), sampled.grid)
+    assert (offset, shape) == (sampled.unknown_offset, sampled.unknown_shape)
+    np.testing.assert_array_equal(np.asarray(task.known_dist[0]) == 0, np.asarray(sampled.known_occupancy[0]))
+    np.testing.assert_allclose(np.asarray(task.q_start[0]), np.asarray(sampled.q_start[0]), atol=1e-4)

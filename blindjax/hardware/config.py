@@ -10,6 +10,11 @@ import dataclasses
 from blindjax.errors import config_error
 
 TORQUE_SIGNALS = ("actual_current", "actual_current_as_torque", "target_moment")
+MAX_HELD_SAMPLES = 4
+"""Samples the client may miss and the observer hold (its integral at the controller's dt).
+A longer gap restarts the observer at the next sample: holding a moving arm's sample over
+tens of ms integrates a momentum error that fired false detections (measured in a loop run
+against the emulator on the contended 2-core CPU, 1461 samples missed in 5 executions)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -94,4 +99,4 @@ def observer_config(config, dt: float = 0.002):
     return ObserverConfig(**settings)
 
 
-__all__ = ["RTDEConfig", "ReplayConfig", "TORQUE_SIGNALS", "observer_config"]
+__all__ = ["MAX_HELD_SAMPLES", "RTDEConfig", "ReplayConfig", "TORQUE_SIGNALS", "observer_config"]

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from blindjax.contact.observer import arm_dynamics, run_observer
-from blindjax.hardware.config import ReplayConfig, observer_config
+from blindjax.hardware.config import MAX_HELD_SAMPLES, ReplayConfig, observer_config
 from blindjax.hardware.signal_log import read_log
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 
@@ -61,15 +61,23 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
         mine = samples["call"] == call
         t, q, qd, tau, edge = (samples[k][mine] for k in ("t", "q", "qd", "tau", "edge"))
         res = np.zeros_like(q)
+        fired = np.zeros(len(t), bool)  # a sample fires if any of its held steps did (as online)
         for e in np.unique(edge):
+            # as online: a gap of up to MAX_HELD_SAMPLES missed samples is held (each sample
+            # repeated by its gap), a longer one restarts the observer
             idx = np.flatnonzero(edge == e)
-            # samples the online client missed are held, as online: repeat each by its gap
-            reps = np.ones(len(idx), np.int64)
-            reps[1:] = np.clip(np.round(np.diff(t[idx]) / observer.dt), 1, 50)
-            held = [np.repeat(x[idx], reps, axis=0) for x in (q, qd, tau)]
-            r, _ = run_observer(dyn, observer, *held)
-            res[idx] = np.asarray(r)[np.cumsum(reps) - 1]
-        fired = np.flatnonzero(np.any(np.abs(res) > thr, -1))
+            gap = np.ones(len(idx), np.int64)
+            gap[1:] = np.maximum(np.round(np.diff(t[idx]) / observer.dt), 1)
+            starts = np.flatnonzero(np.r_[True, gap[1:] - 1 > MAX_HELD_SAMPLES])
+            for a, b in zip(starts, np.r_[starts[1:], len(idx)]):
+                seg, reps = idx[a:b], gap[a:b].copy()
+                reps[0] = 1
+                held = [np.repeat(x[seg], reps, axis=0) for x in (q, qd, tau)]
+                r = np.asarray(run_observer(dyn, observer, *held)[0])
+                res[seg] = r[np.cumsum(reps) - 1]
+                over = np.any(np.abs(r) > thr, -1).astype(np.int8)
+                fired[seg] = np.maximum.reduceat(over, np.cumsum(reps) - reps) > 0
+        fired = np.flatnonzero(fired)
         detect = int(fired[0]) if len(fired) else -1
         contact = detect >= 0
         out.append(ReplayedCall(

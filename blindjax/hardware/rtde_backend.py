@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from blindjax.contact.observer import ObserverConfig, arm_dynamics, observer_init, observer_step
-from blindjax.hardware.config import TORQUE_SIGNALS, RTDEConfig, observer_config
+from blindjax.hardware.config import MAX_HELD_SAMPLES, TORQUE_SIGNALS, RTDEConfig, observer_config
 from blindjax.hardware.signal_log import SignalLog
 from blindjax.robot import link_frames
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
@@ -139,7 +139,8 @@ class RTDEBackend:
         self._recv = self._ctrl = None
         self._call = 0
         self._last_t = None
-        self.missed = 0  # samples the client did not see (held in the observer)
+        self.missed = 0  # samples the client did not see
+        self.restarts = 0  # observer restarts after gaps longer than MAX_HELD_SAMPLES
 
     def world_of(self, scenes):
         del scenes  # the real world is its own world
@@ -213,15 +214,19 @@ class RTDEBackend:
         raise HardwareFault(reason, f"{message}; {stopped}", self.log_dir)
 
     def _observe(self, state, t, q, qd, tau):
-        """The observer advanced to sample t; samples the client missed (ur-rtde keeps only the
-        latest) are held at this one, so the integral keeps the controller's dt."""
+        """The observer advanced to sample t; up to MAX_HELD_SAMPLES samples the client missed
+        (ur-rtde keeps only the latest) are held at this one, so the integral keeps the
+        controller's dt; after a longer gap the observer restarts here."""
         dt = self.observer.dt
         steps = 1 if self._obs_t is None else max(1, int(round((t - self._obs_t) / dt)))
         self._obs_t = t
         args = [jnp.asarray(x, jnp.float32) for x in (q, qd, tau)]
-        for _ in range(min(steps, 50)):
-            state = self._observe_jit(state, *args)
         self.missed += steps - 1
+        if steps - 1 > MAX_HELD_SAMPLES:
+            self.restarts += 1
+            return self._init(args[0], args[1])
+        for _ in range(steps):
+            state = self._observe_jit(state, *args)
         return state
 
     # --- execution -----------------------------------------------------------------------
@@ -304,7 +309,7 @@ class RTDEBackend:
             window = hist[-cfg.window:] if hist else []
             q_end = path[-1]
             log.event(call, t, "reached")
-        log.event(call, t, "missed_samples", total=self.missed)
+        log.event(call, t, "missed_samples", total=self.missed, observer_restarts=self.restarts)
         log.flush()
         return self._record(path, contact, n_done, failed, q_col, q_end, t - t0, moved, window)
 

@@ -19,7 +19,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from blindjax.contact.observer import arm_dynamics, run_observer
+from blindjax.contact.observer import arm_dynamics, observer_init, observer_step
 from blindjax.hardware.config import MAX_HELD_SAMPLES, ReplayConfig, observer_config
 from blindjax.hardware.signal_log import read_log
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
@@ -54,6 +54,15 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
     observer = observer_config(config)
     dyn = arm_dynamics(robot, timestep=observer.dt)
     thr = np.asarray(observer.threshold)
+
+    @jax.jit
+    def scan(q, qd, tau):  # (T, 6) each -> residuals (T, 6), from rest state at q[0], qd[0]
+        def body(state, x):
+            state = observer_step(dyn, observer, state, *x)
+            return state, state.residual
+
+        return jax.lax.scan(body, observer_init(dyn, q[0], qd[0]), (q, qd, tau))[1]
+
     out = []
     for ev in (e for e in events if e["kind"] == "call"):
         call = ev["call"]
@@ -73,7 +82,14 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
                 seg, reps = idx[a:b], gap[a:b].copy()
                 reps[0] = 1
                 held = [np.repeat(x[seg], reps, axis=0) for x in (q, qd, tau)]
-                r = np.asarray(run_observer(dyn, observer, *held)[0])
+                # padded to a power of two with the last sample (the scan is causal, so the
+                # real rows are unchanged): one compilation per length bucket, not per segment
+                # (a compilation per segment exhausted the JIT's memory on a 4-contact trial)
+                n = len(held[0])
+                pad = max(256, 1 << max(n - 1, 0).bit_length()) - n
+                held = [jnp.asarray(np.concatenate([x, np.repeat(x[-1:], pad, axis=0)]), jnp.float32)
+                        for x in held]
+                r = np.asarray(scan(*held))[:n]
                 res[seg] = r[np.cumsum(reps) - 1]
                 over = np.any(np.abs(r) > thr, -1).astype(np.int8)
                 fired[seg] = np.maximum.reduceat(over, np.cumsum(reps) - reps) > 0

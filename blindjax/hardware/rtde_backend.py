@@ -224,7 +224,7 @@ class RTDEBackend:
         self.missed += steps - 1
         if steps - 1 > MAX_HELD_SAMPLES:
             self.restarts += 1
-            return self._init(args[0], args[1])
+            return self._observe_jit(self._init(args[0], args[1]), *args)  # as at an edge's start
         for _ in range(steps):
             state = self._observe_jit(state, *args)
         return state

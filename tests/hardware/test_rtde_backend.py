@@ -3,6 +3,7 @@ command, a contact is detected, stopped and retracted, faults stop the trial wit
 and the signal log holds everything up to them."""
 
 import threading
+import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -140,13 +141,19 @@ def test_free_motion_reaches_without_detection(emulator_with):
 def test_faults_stop_the_trial_and_keep_the_log(emulator_with, fault, reason):
     emu, backend = emulator_with()
     backend.connect()
-    timer = threading.Timer(1.0, emu.inject, (fault,))
-    timer.start()
-    try:
-        with pytest.raises(HardwareFault) as info:
-            _run(backend, [Q0, _turn(1.2)])
-    finally:
-        timer.cancel()
+
+    def inject_once_moving():  # 1 s after the moveJ reached the controller
+        deadline = time.monotonic() + 30.0
+        while not emu.snapshot()["commands"] and time.monotonic() < deadline:
+            time.sleep(0.05)
+        time.sleep(1.0)
+        emu.inject(fault)
+
+    thread = threading.Thread(target=inject_once_moving, daemon=True)
+    thread.start()
+    with pytest.raises(HardwareFault) as info:
+        _run(backend, [Q0, _turn(1.2)])
+    thread.join(timeout=5.0)
     expected = (reason,) if reason else ("connection_lost", "watchdog")
     assert info.value.reason in expected, str(info.value)
     samples, events = read_log(backend.log_dir)

@@ -204,7 +204,12 @@ class RTDEBackend:
     def _fault(self, reason: str, message: str):
         stopped = "arm stopped"
         try:
-            if self._ctrl is not None and reason not in ("emergency_stop",):
+            # No stop command over a dropped connection: ur-rtde's client aborts the process
+            # (a C++ exception outside Python) when it writes to a closed socket.
+            if reason in ("connection_lost", "watchdog") and (
+                    self._ctrl is None or not self._ctrl.isConnected()):
+                stopped = "no stop command sent: the connection is down (the controller stops the arm on its own watchdog)"
+            elif self._ctrl is not None and reason not in ("emergency_stop",):
                 self._ctrl.stopJ(self.config.stop_decel, True)
         except RuntimeError as err:
             stopped = f"stop command failed: {err}"

@@ -29,6 +29,7 @@ hydra:
     params:
       domain: pipes,shelf
       planner: chs,cmax,wunknown
-      # The paper's predictor rows need trained predictors: add cnn,diffusion once
-      # blindjax.occupancy registers them.
+      # The paper's predictor rows need GPU-trained checkpoints (the shipped ones are CPU
+      # placeholders, results/predictors/README.md): add cnn,diffusion after
+      # experiments/device_train.sh has replaced them.
       predictor: none

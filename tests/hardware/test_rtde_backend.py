@@ -134,15 +134,15 @@ def test_free_motion_reaches_without_detection(emulator_with):
     assert np.max(np.abs(samples["r"])) < 2.0  # thresholds are [6, 6, 4, 2, 2, 2] Nm
 
 
-# Skipped until fixed (issue 19): in a full-suite run all four cases failed, and the dropped
-# connection aborts the whole pytest process (ur-rtde's client terminates in C++ when its
-# socket closes mid-motion), which would take every other test down with it.
-@pytest.mark.skip(reason="fault injection is unreliable in the full suite and a dropped "
-                         "connection aborts the process (issue 19's note)")
 @pytest.mark.parametrize("fault,reason", [("protective_stop", "protective_stop"),
                                           ("emergency_stop", "emergency_stop"),
                                           ("nan", "nan"),
-                                          ("drop_connection", None)])
+                                          # a dropped connection can abort the whole pytest
+                                          # process (ur-rtde's client terminates in C++ when
+                                          # its socket closes mid-motion): skipped until it
+                                          # runs in a child process (issue 19's note)
+                                          pytest.param("drop_connection", None, marks=pytest.mark.skip(
+                                              reason="can abort the process through ur-rtde"))])
 def test_faults_stop_the_trial_and_keep_the_log(emulator_with, fault, reason):
     emu, backend = emulator_with()
     backend.connect()

@@ -257,7 +257,6 @@ class RTDEBackend:
             raise PathRefused(f"the arm is at {np.round(q_now, 4).tolist()}, not at the path's start "
                               f"{np.round(path[0], 4).tolist()}")
         hist: list[tuple] = []
-        moved, q_prev = 0.0, q_now
         contact, q_col, n_done, failed = False, path[-1], len(path) - 1, -1
         for e in range(len(path) - 1):
             target = path[e + 1]
@@ -270,12 +269,7 @@ class RTDEBackend:
             self._obs_t = None
             t_start = time.monotonic()
             while True:
-                state = self._observe(state, t, q, qd, tau)
-                res = np.asarray(state.residual)
-                log.sample(call, e, t, q, qd, tau, res)
-                hist.append((t, q, qd, tau, res))
-                moved += float(np.linalg.norm(q - q_prev))
-                q_prev = q
+                state, res = self._take(state, hist, e, t, q, qd, tau)
                 if bool(state.detected):
                     contact, q_col, failed, n_done = True, q, e, e
                     break
@@ -292,12 +286,7 @@ class RTDEBackend:
             self._ctrl.stopJ(cfg.stop_decel, True)
             while True:  # brake to rest, still logging (the window ends at rest)
                 t, q, qd, tau = self._sample()
-                state = self._observe(state, t, q, qd, tau)
-                res = np.asarray(state.residual)
-                log.sample(call, failed, t, q, qd, tau, res)
-                hist.append((t, q, qd, tau, res))
-                moved += float(np.linalg.norm(q - q_prev))
-                q_prev = q
+                state, res = self._take(state, hist, failed, t, q, qd, tau)
                 if np.max(np.abs(qd)) < cfg.settle_speed:
                     break
             log.event(call, t, "stopped", q=q.tolist())
@@ -307,7 +296,6 @@ class RTDEBackend:
                 self._fault("protective_stop" if self._recv.isProtectiveStopped() else "connection_lost",
                             "the retract moveJ was not completed")
             t, q, _, _ = self._sample()
-            moved += float(np.linalg.norm(q - q_prev))
             log.event(call, t, "retracted", q=q.tolist())
             q_end = start
         else:
@@ -316,7 +304,19 @@ class RTDEBackend:
             log.event(call, t, "reached")
         log.event(call, t, "missed_samples", total=self.missed, observer_restarts=self.restarts)
         log.flush()
+        visited = [q_now] + [h[1] for h in hist] + ([q] if contact else [])
+        moved = 0.0  # joint-space length of every sample step, the retract included
+        for a, b in zip(visited, visited[1:]):
+            moved += float(np.linalg.norm(b - a))
         return self._record(path, contact, n_done, failed, q_col, q_end, t - t0, moved, window)
+
+    def _take(self, state, hist, edge, t, q, qd, tau):
+        """Observe one sample, log it and keep it in `hist`; returns (state, residual)."""
+        state = self._observe(state, t, q, qd, tau)
+        res = np.asarray(state.residual)
+        self.log.sample(self._call, edge, t, q, qd, tau, res)
+        hist.append((t, q, qd, tau, res))
+        return state, res
 
     def _record(self, path, contact, n_done, failed, q_col, q_end, exec_s, moved, window):
         from blindjax.world.swept import certified_free

@@ -292,6 +292,7 @@ class ControllerEmulator:
         self._threads: list[threading.Thread] = []
         self._servers: list[socket.socket] = []
         self._conns: list[socket.socket] = []
+        self.offline = False  # after drop_connection: nothing is served again
         self._cmd_active = 0
         self._ids = cs.command_ids()
         self._names = {v: k for k, v in self._ids.items()}
@@ -331,11 +332,14 @@ class ControllerEmulator:
         self._threads.append(th)
 
     def _accept_loop(self, srv, handler):
-        while not self._stop.is_set():
+        while not (self._stop.is_set() or self.offline):
             try:
                 conn, _ = srv.accept()
             except (TimeoutError, OSError):
                 continue
+            if self.offline:
+                _close(conn)
+                break
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self._conns.append(conn)
             self._spawn(self._guard, handler, conn)
@@ -351,7 +355,15 @@ class ControllerEmulator:
     # --- faults ----------------------------------------------------------------------------
     def inject(self, fault: str):
         """One of FAULTS: protective_stop / emergency_stop brake the arm and stop the program;
-        drop_connection closes every socket; nan sends NaN in every double field."""
+        drop_connection is a pulled cable: every socket and listener closes and no client can
+        connect again for the rest of the run (the arm goes on with the command it had, as a
+        real controller's does); nan sends NaN in every double field.
+
+        Why no reconnection: ur-rtde 1.6.5's control interface reconnects on its own from a
+        background thread, and when that succeeded here its reconnect loop corrupted the
+        client's heap (glibc "malloc(): mismatching next->prev_size", a gdb backtrace in issue
+        19's note) within seconds. A cable pull refuses reconnection, so the fault is modelled
+        as one."""
         if fault not in FAULTS:
             raise ValueError(f"fault {fault!r} is not one of {FAULTS}")
         with self.lock:
@@ -363,7 +375,8 @@ class ControllerEmulator:
             elif fault == "nan":
                 self.state.nan = True
         if fault == "drop_connection":
-            for s in list(self._conns):
+            self.offline = True
+            for s in list(self._servers) + list(self._conns):
                 _close(s)
 
     def in_contact(self) -> bool:

@@ -138,7 +138,8 @@ class RTDEBackend:
         self.log: SignalLog | None = None
         self._recv = self._ctrl = None
         self._call = 0
-        self._last_t = None
+        self._last_t = self._good_t = None
+        self._link_down = False  # set by a fault on a dropped connection
         self.missed = 0  # samples the client did not see
         self.restarts = 0  # observer restarts after gaps longer than MAX_HELD_SAMPLES
 
@@ -159,10 +160,12 @@ class RTDEBackend:
             self._ctrl = rtde_control.RTDEControlInterface(self.config.host)
 
     def close(self):
+        """Stop the control script and disconnect; after a dropped connection nothing is sent
+        (`_fault`), only the client objects are released."""
         for iface in (self._ctrl, self._recv):
             if iface is not None:
                 try:
-                    if iface is self._ctrl:
+                    if iface is self._ctrl and not self._link_down:
                         iface.stopScript()
                     iface.disconnect()
                 except RuntimeError:
@@ -199,6 +202,7 @@ class RTDEBackend:
             self._fault("protective_stop", f"the controller reports a protective stop (safety_status_bits {bits:#x})")
         if not (np.isfinite(t) and np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.all(np.isfinite(tau))):
             self._fault("nan", f"non-finite signal at t = {t}: q {q.tolist()}, qd {qd.tolist()}, tau {tau.tolist()}")
+        self._good_t = t
         return t, q, qd, tau
 
     def _fault(self, reason: str, message: str):
@@ -207,13 +211,16 @@ class RTDEBackend:
             # No stop command over a dropped connection: ur-rtde's client aborts the process
             # (a C++ exception outside Python) when it writes to a closed socket.
             if reason in ("connection_lost", "watchdog") and (
-                    self._ctrl is None or not self._ctrl.isConnected()):
-                stopped = "no stop command sent: the connection is down (the controller stops the arm on its own watchdog)"
+                    self._ctrl is None or not self._ctrl.isConnected() or not self._recv.isConnected()):
+                self._link_down = True
+                stopped = ("no stop command sent: the connection is down; the controller finishes or "
+                           "aborts its current command on its own (stop the arm at the pendant)")
             elif self._ctrl is not None and reason not in ("emergency_stop",):
                 self._ctrl.stopJ(self.config.stop_decel, True)
         except RuntimeError as err:
             stopped = f"stop command failed: {err}"
-        self.log.event(self._call, float(self._last_t or 0.0), "fault", reason=reason, message=message,
+        # stamped with the last good sample's time (a NaN fault's own timestamp may be NaN)
+        self.log.event(self._call, float(self._good_t or 0.0), "fault", reason=reason, message=message,
                        stop=stopped)
         self.log.flush()
         raise HardwareFault(reason, f"{message}; {stopped}", self.log_dir)

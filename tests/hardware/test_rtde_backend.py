@@ -2,8 +2,10 @@
 command, a contact is detected, stopped and retracted, faults stop the trial with their reason
 and the signal log holds everything up to them."""
 
-import threading
-import time
+import json
+import pathlib
+import subprocess
+import sys
 
 import jax.numpy as jnp
 import numpy as np
@@ -15,7 +17,6 @@ from blindjax.hardware.config import ReplayConfig  # noqa: E402
 from blindjax.hardware.emulator import EmulatorConfig, EmulatorProcess, free_loopback_host  # noqa: E402
 from blindjax.hardware.replay import ReplayBackend  # noqa: E402
 from blindjax.hardware.rtde_backend import (  # noqa: E402
-    HardwareFault,
     PathRefused,
     RTDEBackend,
     RTDEConfig,
@@ -134,37 +135,26 @@ def test_free_motion_reaches_without_detection(emulator_with):
     assert np.max(np.abs(samples["r"])) < 2.0  # thresholds are [6, 6, 4, 2, 2, 2] Nm
 
 
-@pytest.mark.parametrize("fault,reason", [("protective_stop", "protective_stop"),
-                                          ("emergency_stop", "emergency_stop"),
-                                          ("nan", "nan"),
-                                          # a dropped connection can abort the whole pytest
-                                          # process (ur-rtde's client terminates in C++ when
-                                          # its socket closes mid-motion): skipped until it
-                                          # runs in a child process (issue 19's note)
-                                          pytest.param("drop_connection", None, marks=pytest.mark.skip(
-                                              reason="can abort the process through ur-rtde"))])
-def test_faults_stop_the_trial_and_keep_the_log(emulator_with, fault, reason):
-    emu, backend = emulator_with()
-    backend.connect()
-
-    def inject_once_moving():  # 1 s after the moveJ reached the controller
-        deadline = time.monotonic() + 30.0
-        while not emu.snapshot()["commands"] and time.monotonic() < deadline:
-            time.sleep(0.05)
-        time.sleep(1.0)
-        emu.inject(fault)
-
-    thread = threading.Thread(target=inject_once_moving, daemon=True)
-    thread.start()
-    with pytest.raises(HardwareFault) as info:
-        _run(backend, [Q0, _turn(1.2)])
-    thread.join(timeout=5.0)
-    expected = (reason,) if reason else ("connection_lost", "watchdog")
-    assert info.value.reason in expected, str(info.value)
-    samples, events = read_log(backend.log_dir)
-    assert events[-1]["kind"] == "fault" and events[-1]["reason"] == info.value.reason
-    assert samples["t"].shape[0] > 200  # ~1 s at 500 Hz before the fault, all on disk
-    assert np.all(np.isfinite(samples["q"]))
+@pytest.mark.parametrize("fault,reasons", [("protective_stop", ("protective_stop",)),
+                                           ("emergency_stop", ("emergency_stop",)),
+                                           ("nan", ("nan",)),
+                                           ("drop_connection", ("connection_lost", "watchdog"))])
+def test_faults_stop_the_trial_and_keep_the_log(tmp_path, fault, reasons):
+    # In a child process (fault_trial.py): a crash in ur-rtde's C++ client fails this case only.
+    proc = subprocess.run([sys.executable, str(pathlib.Path(__file__).with_name("fault_trial.py")),
+                           fault, str(tmp_path)], capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, f"the trial process ended with {proc.returncode}:\n{proc.stderr[-3000:]}"
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["reason"] in reasons, out["message"]
+    assert out["events"][-1] == "fault" and out["fault_reason"] == out["reason"]
+    # The log holds every sample the backend received up to the fault: the logged ones and
+    # the ones the client never saw (ur-rtde keeps only the latest) tile the controller's
+    # timeline without a gap, and the last one is the fault's. The motion before the fault is
+    # 1 s of wall time; on a loaded CPU the emulator's clock falls behind, so ask for 0.2 s.
+    t = np.asarray(out["t"])
+    summary = {k: v for k, v in out.items() if k != "t"} | {"n": len(t), "span": t[-1] - t[0]}
+    assert t[-1] - t[0] > 0.2 and np.all(np.diff(t) > 0), summary
+    assert len(t) + out["missed"] == round((t[-1] - t[0]) / out["dt"]) + 1, summary
+    assert out["fault_t"] - t[-1] < 0.05 and out["q_finite"], summary
     if fault in ("protective_stop", "emergency_stop"):
-        q_then = emu.snapshot()["q"]
-        assert np.max(np.abs(np.asarray(emu.snapshot()["q"]) - q_then)) < 1e-3  # braked
+        assert out["moved_after_s"] < 1e-3  # braked, and stays put

@@ -3,6 +3,7 @@ and the flange site, MJX's model conversion; their settings against fingerprints
 from before the settings existed."""
 
 import hashlib
+import pathlib
 
 import jax
 import jax.numpy as jnp
@@ -312,26 +313,22 @@ def test_mjcf_compiles_for_mjx(scenes):
 # ---------------------------------------------------------------------------------------------
 # Settings: validation, presets, reproducibility
 
-# sha256(packbits(occupancy) + q_start, q_goal, witness (float32) + primitives' kind, pose,
-# size, valid + label)[:16] of `sample_seeds(domain, [0, 1, 2])`, produced on the development
-# CPU (Intel Xeon, jax 0.10.2) by the code before the settings existed (commit 29a414e, run
-# from a worktree with PYTHONPATH pointing at it), with `_fingerprint` below.
+# `sample_seeds(domain, [0, 1, 2])` as the code before the settings existed made them (commit
+# 29a414e, run from a worktree with PYTHONPATH pointing at it, on an AMD EPYC CPU, jax 0.10.2):
+# occupancy (packed bits), q_start, q_goal, witness, the primitives' kind, pose, size, valid
+# and label. Compared with tolerances, not a hash: XLA's CPU code rounds differently on other
+# CPUs (sha256 fingerprints of the same code's scenes differed between an Intel Xeon and this
+# AMD EPYC in one scene of each domain), while a change of the generator moves whole obstacles.
+# The sha256 fingerprints (`_fingerprint`) of the same scenes made on the development CPU
+# (Intel Xeon) by that commit: a CPU that reproduces them bit for bit needs no tolerance.
 V1_FINGERPRINTS = {
     "pipes": ("1bc41a993496cf18", "5c6353363b1022c3", "c28ac669931a9390"),
     "shelf": ("8824a1088f6e5b0c", "16940f668f507e6e", "4eac137b2ecae4cf"),
     "empty": ("adfd5974d9bed153", "1b9a443ac6a5bb0a", "13ca0d91b3b7fb5d"),
 }
-
-
-def _fingerprint(scenes, i):
-    h = hashlib.sha256()
-    h.update(np.packbits(np.asarray(scenes.occupancy[i])).tobytes())
-    for a in (scenes.q_start[i], scenes.q_goal[i], scenes.witness[i]):
-        h.update(np.asarray(a, np.float32).tobytes())
-    p = scenes.primitives
-    for a in (p.kind[i], p.pose[i], p.size[i], p.valid[i], scenes.label[i]):
-        h.update(np.asarray(a).tobytes())
-    return h.hexdigest()[:16]
+V1_SCENES = pathlib.Path(__file__).with_name("data") / "v1_scenes.npz"
+V1_EXACT = ("kind", "valid", "label")
+V1_FLOAT = ("q_start", "q_goal", "witness", "pose", "size")
 
 
 def test_default_settings_are_the_v1_preset():
@@ -345,11 +342,34 @@ def test_default_settings_are_the_v1_preset():
         get_domain("pipes").n_primitives() - 5
 
 
-@pytest.mark.skipif(jax.default_backend() != "cpu", reason="fingerprints of the CPU's floats")
+def _fingerprint(scenes, i):
+    h = hashlib.sha256()
+    h.update(np.packbits(np.asarray(scenes.occupancy[i])).tobytes())
+    for a in (scenes.q_start[i], scenes.q_goal[i], scenes.witness[i]):
+        h.update(np.asarray(a, np.float32).tobytes())
+    p = scenes.primitives
+    for a in (p.kind[i], p.pose[i], p.size[i], p.valid[i], scenes.label[i]):
+        h.update(np.asarray(a).tobytes())
+    return h.hexdigest()[:16]
+
+
+@pytest.mark.skipif(jax.default_backend() != "cpu", reason="the v1 scenes were made on a CPU")
 @pytest.mark.parametrize("name", ["pipes", "shelf", "empty"])
-def test_v1_scenes_are_bit_identical_to_before_the_settings(name):
+def test_v1_scenes_are_those_from_before_the_settings(name):
     scenes = sample_seeds(name, np.array([0, 1, 2], np.uint32), preset(name, "v1"))
-    assert tuple(_fingerprint(scenes, i) for i in range(3)) == V1_FINGERPRINTS[name]
+    if tuple(_fingerprint(scenes, i) for i in range(3)) == V1_FINGERPRINTS[name]:
+        return  # bit-identical, as on the development CPU
+    want = np.load(V1_SCENES)
+    p = scenes.primitives
+    got = {"q_start": scenes.q_start, "q_goal": scenes.q_goal, "witness": scenes.witness,
+           "kind": p.kind, "pose": p.pose, "size": p.size, "valid": p.valid, "label": scenes.label}
+    for k in V1_EXACT:
+        np.testing.assert_array_equal(np.asarray(got[k]), want[f"{name}/{k}"], err_msg=k)
+    for k in V1_FLOAT:
+        np.testing.assert_allclose(np.asarray(got[k]), want[f"{name}/{k}"], atol=1e-4, err_msg=k)
+    occupancy = np.unpackbits(want[f"{name}/occupancy"], axis=-1).astype(bool)
+    differ = int(np.sum(np.asarray(scenes.occupancy) != occupancy))
+    assert differ <= 8, f"{differ} voxels differ from the v1 scenes' occupancy"
 
 
 @pytest.mark.parametrize("cls, changes, field", [

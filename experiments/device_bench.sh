@@ -8,14 +8,7 @@
 # under results/bench/ naming the device; the JSON come back loose in $OUT as they are written.
 set -uo pipefail
 DEADLINE=${1:-300}
-start=$(date +%s)
-left() { echo $((DEADLINE - ($(date +%s) - start))); }
-cap() { local l; l=$(left); echo $((l < $1 ? l : $1)); }
-
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-  .whl/*.whl .whl/*.tar.gz >/dev/null 2>&1 || { echo "wheel install failed"; exit 1; }
-export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
+. "$(dirname "$0")/device_env.sh"
 mkdir -p results/bench
 stamp=$(mktemp)
 fresh() { find results/bench -name '*.json' -newer "$stamp" -exec cp {} "$OUT/" \; ; }

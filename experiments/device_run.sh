@@ -20,16 +20,9 @@ N=${1:-200}
 DEADLINE=${2:-540}
 shift 2 || true
 STAGES=${*:-world plan pipes/chs pipes/cmax pipes/wunknown shelf/chs shelf/cmax shelf/wunknown}
-start=$(date +%s)
-left() { echo $((DEADLINE - ($(date +%s) - start))); }
-cap() { local l; l=$(left); echo $((l < $1 ? l : $1)); }
-
-python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
-  .whl/*.whl .whl/*.tar.gz >/dev/null 2>&1 || { echo "wheel install failed"; exit 1; }
-export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
+. "$(dirname "$0")/device_env.sh"
 export JAX_COMPILATION_CACHE_DIR=$PWD/results/device/jax_cache
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
-nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 python3 -c "import jax; print('jax', jax.__version__, jax.devices())"
 mkdir -p results/bench results/device/sweep "$JAX_COMPILATION_CACHE_DIR"
 SWEEP=results/device/sweep

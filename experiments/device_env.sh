@@ -1,0 +1,11 @@
+# Sourced by the device scripts (device_run.sh, device_bench.sh) after they set DEADLINE:
+# the deadline helpers `left` (seconds left) and `cap N` (N or what is left, the smaller),
+# the carried wheels installed into /tmp/site, the environment, and the GPU named.
+start=$(date +%s)
+left() { echo $((DEADLINE - ($(date +%s) - start))); }
+cap() { local l; l=$(left); echo $((l < $1 ? l : $1)); }
+
+python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
+  .whl/*.whl .whl/*.tar.gz >/dev/null 2>&1 || { echo "wheel install failed"; exit 1; }
+export PYTHONPATH=/tmp/site:$PWD PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader

@@ -1,0 +1,50 @@
+#!/usr/bin/env bash
+# Issue 23's device run, resumable over several calls on one warm machine (results/device is
+# git-ignored, so it stays between calls):
+#   bash experiments/device_calibrate.sh DEADLINE_S [PLANNERS] [STATS]
+# 1. calibration: CHS on 100 scenes per domain and setting (experiments/calibrate.py SETTINGS),
+#    skipping the jobs already complete;
+# 2. once every setting is complete: the rows (PLANNERS, default chs,cmax) on 200 scenes with
+#    each domain's chosen setting, into results/device/sweep/DOMAIN-PLANNER-paper;
+# 3. STATS=1: scene_stats of the chosen settings on 100 scenes per domain.
+# Every job runs at BATCH (default 100) scenes per batched loop call. What was made comes back in
+# $OUT/results.tgz (see device_run.sh), with results/device/calibration.json.
+set -uo pipefail
+DEADLINE=${1:-570}
+PLANNERS=${2:-chs,cmax}
+STATS=${3:-0}
+export BATCH=${BATCH:-100}
+CAL_N=${CAL_N:-100}   # scenes per calibration job
+ROW_N=${ROW_N:-200}   # scenes per row
+t_start=$(date +%s)
+remaining() { echo $((DEADLINE - ($(date +%s) - t_start))); }
+SWEEP=results/device/sweep
+mkdir -p "$SWEEP"
+N_ARGS=(--calibration-scenes "$CAL_N" --row-scenes "$ROW_N")
+cal=$(python3 -m experiments.calibrate todo "$SWEEP" calibration "${N_ARGS[@]}")
+if [ -n "$cal" ]; then
+  # shellcheck disable=SC2086
+  bash experiments/device_run.sh "$CAL_N" "$(remaining)" $cal
+fi
+python3 -m experiments.calibrate pick "$SWEEP" --scenes "$CAL_N" --out results/device/calibration.json
+rows=$(python3 -m experiments.calibrate todo "$SWEEP" rows --planners "$PLANNERS" "${N_ARGS[@]}")
+if [ -n "$rows" ] && [ "$(remaining)" -gt 60 ]; then
+  # shellcheck disable=SC2086
+  bash experiments/device_run.sh "$ROW_N" "$(remaining)" $rows
+fi
+if [ "$STATS" = 1 ]; then
+  for d in pipes shelf; do
+    set_args=()
+    o=$(python3 -m experiments.calibrate pick "$SWEEP" --scenes "$CAL_N" --chosen "$d") || continue
+    IFS=',' read -r -a kv <<< "$o"
+    for x in "${kv[@]}"; do set_args+=(--set "${x#domain.}"); done
+    [ "$(remaining)" -gt 60 ] || { echo "skip scene_stats $d: $(remaining) s left"; continue; }
+    PYTHONPATH=/tmp/site:$PWD timeout "$(remaining)" python3 -m experiments.scene_stats \
+      --domain "$d" --scenes "$CAL_N" --plan-timeout 5 "${set_args[@]}" \
+      --out "results/device/scene_stats/$d.json" --figure "results/device/scene_stats/$d.png" \
+      2>&1 | tr '\r' '\n' | grep -v "^\s*$" | tail -15
+  done
+  tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache results/bench results/device 2>/dev/null
+fi
+cp results/device/calibration.json "$OUT/" 2>/dev/null
+ls -la "$OUT"

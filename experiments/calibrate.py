@@ -13,7 +13,8 @@ and picks per domain the setting with the lowest score (only complete jobs compe
     python -m experiments.calibrate pick SWEEP [--scenes 100] [--out calibration.json]
         [--chosen DOMAIN]   # print only DOMAIN's chosen overrides (for a shell script)
     python -m experiments.calibrate todo SWEEP calibration|rows [--planners chs,cmax]
-        # device_run.sh stage specs of the jobs not yet complete (rows: once calibrated)
+        [--extra k=v,...]   # device_run.sh stage specs of the jobs not yet complete
+                            # (rows: once calibrated); --extra: overrides for every job
 
 Order of the calibration stages: t2, t3, t1 (the middle first, the easiest last), so that a
 deadline costs the setting least likely to be chosen.
@@ -91,16 +92,18 @@ def n_trials(job: Path) -> int:
 
 
 def todo(sweep: Path, what: str, planners: list[str], calibration_scenes: int = CALIBRATION_SCENES,
-         row_scenes: int = ROW_SCENES) -> list[str]:
-    """Stage specs (DOMAIN/PLANNER@TAG:OVERRIDES) of the incomplete jobs, in run order."""
+         row_scenes: int = ROW_SCENES, extra: str = "") -> list[str]:
+    """Stage specs (DOMAIN/PLANNER@TAG:OVERRIDES) of the incomplete jobs, in run order; `extra`
+    (k=v,...) is appended to every job's overrides."""
+    tail = f",{extra}" if extra else ""
     if what == "calibration":
-        return [f"{d}/chs@{t}:{overrides(t)}" for t in ORDER for d in DOMAINS
+        return [f"{d}/chs@{t}:{overrides(t)}{tail}" for t in ORDER for d in DOMAINS
                 if n_trials(sweep / f"{d}-chs-{t}") < calibration_scenes]
     result = pick(sweep, calibration_scenes)
     if not all(r["all_complete"] for r in result.values()):
         return []
-    return [f"{d}/{p}@paper:{overrides(result[d]['chosen'])}" for p in planners for d in DOMAINS
-            if n_trials(sweep / f"{d}-{p}-paper") < row_scenes]
+    return [f"{d}/{p}@paper:{overrides(result[d]['chosen'])}{tail}" for p in planners
+            for d in DOMAINS if n_trials(sweep / f"{d}-{p}-paper") < row_scenes]
 
 
 def main(argv=None) -> int:
@@ -119,10 +122,11 @@ def main(argv=None) -> int:
     t.add_argument("--planners", default="chs,cmax")
     t.add_argument("--calibration-scenes", type=int, default=CALIBRATION_SCENES)
     t.add_argument("--row-scenes", type=int, default=ROW_SCENES)
+    t.add_argument("--extra", default="", help="k=v,... appended to every job's overrides")
     args = ap.parse_args(argv)
     if args.cmd == "todo":
         print(" ".join(todo(args.sweep, args.what, args.planners.split(","),
-                            args.calibration_scenes, args.row_scenes)))
+                            args.calibration_scenes, args.row_scenes, args.extra)))
         return 0
     if args.cmd == "overrides":
         print(overrides(args.tag))

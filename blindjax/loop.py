@@ -38,7 +38,7 @@ FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no
 NO_CLOCK_S = 1e9  # "no wall-clock limit" for search.plan, which needs a finite one
 _FAILURE_OF_STATUS = ((search.NO_PATH, "no_path"), (search.TIMEOUT, "plan_timeout"),
                       (search.CAPACITY, "plan_capacity"), (search.BUDGET, "plan_budget"))
-CONTACT_MARKS = ("estimate", "snapped")
+CONTACT_MARKS = ("estimate", "snapped", "point")
 FIRST_LINK_SOURCES = ("true", "estimate", "base")
 
 
@@ -62,10 +62,15 @@ class LoopConfig:
       two runs of a job give identical trials on any machine. None = the timeout alone.
     compact_to: once at most this many scenes of a batched plan still run they continue in a
       batch of this size (`search.plan`); 0 = off. Every row of a table should use the same.
-    contact_mark: how Ŵ's partial map marks a contact. `estimate` (the paper): the voxels
-      within contact_mark_radius_m of the estimated point (radius 0: the voxel holding it);
-      `snapped` (our extension): of the robot's voxels at q_col that are unknown and not
-      known free, the one nearest the estimate (`contact_voxel`).
+    contact_mark: how a contact is marked in the partial map (`contact_marks`; Ŵ reads it,
+      and so does every predictor's input). `estimate` (default): of the voxels the colliding
+      configuration q_col newly entered (the robot's voxels there that are unknown and not
+      known free), those within contact_mark_radius_m of the estimated point, and always the
+      nearest one. `snapped`: that nearest voxel alone. `point`: the voxel holding the estimate
+      (and any within the radius), the paper's words taken literally; the estimate lies on the
+      robot's surface, in space the motion certified free, so free wins and the mark is erased
+      in almost every contact (issue 23: 1 % of oracle contacts).
+    contact_mark_radius_m: see contact_mark (default 0.03 m, the paper's σ of the estimate).
     first_link: where CHS takes the first colliding link of a hypothesis set from: `true`
       (the simulation's truth, as the paper's simulation), `estimate` (the link of the contact
       estimate, as on a real arm) or `base` (link 1: the whole arm).
@@ -84,7 +89,7 @@ class LoopConfig:
     plan_max_expansions: int | None = None
     compact_to: int = 8
     contact_mark: str = "estimate"
-    contact_mark_radius_m: float = 0.0
+    contact_mark_radius_m: float = 0.03
     first_link: str = "true"
     cost: costs.CostConfig = costs.CostConfig()
 
@@ -172,7 +177,9 @@ class Belief:
 
     z: (B, 6) int32 current vertex (lattice with vertex 0 at q_goal). free / contact: (B,X,Y,Z)
     known-free voxels and voxels at estimated contacts. data: CostData (B, ...). n_kappa and
-    n_invalid: (B,) int32 slots used. estimate: (B, X, Y, Z) float32 Ŵ over the grid.
+    n_invalid: (B,) int32 slots used. n_marked: (B,) int32 contacts whose mark left at least
+    one voxel that was unknown and not known free when it was made. estimate: (B, X, Y, Z)
+    float32 Ŵ over the grid.
     """
 
     z: jax.Array
@@ -181,6 +188,7 @@ class Belief:
     data: costs.CostData
     n_kappa: jax.Array
     n_invalid: jax.Array
+    n_marked: jax.Array
     estimate: jax.Array
 
 
@@ -203,28 +211,9 @@ def partial_map(free, contact, unknown):
     return jnp.where(unknown, w, 0.0).astype(jnp.float32)
 
 
-def contact_voxel(grid: VoxelGrid, robot: robot_lib.Robot, q_col, estimate_point, region):
-    """The voxel that a contact estimate marks occupied: of the robot's voxels at q_col inside
-    `region` (unknown and not known-free), the one nearest the estimated point; and whether
-    there is one.
-
-    The estimate lies on the robot's surface, 3 cm off on average, and the robot's voxel sets
-    reach about a voxel beyond its surface: the estimate's own voxel is then usually one the
-    robot also covers where it retracted to, and marking it would prune every edge leaving the
-    robot's configuration. The obstacle that stopped the robot lies in what it newly covered at
-    q_col, which excludes everything already swept free (the retract configuration included).
-    """
-    mask = chs.hypothesis_voxels(grid, robot, q_col, 0, region)
-    d2 = jnp.sum(jnp.square(grid.centers() - estimate_point), axis=-1)
-    flat = jnp.argmin(jnp.where(mask, d2, jnp.inf).reshape(-1))
-    idx = jnp.stack(jnp.unravel_index(flat, grid.shape)).astype(jnp.int32)
-    return idx, jnp.any(mask)
-
-
 def estimate_voxels(grid: VoxelGrid, point, radius_m: float) -> jax.Array:
-    """bool (X, Y, Z): the voxels a contact estimate marks (`contact_mark: estimate`, the
-    paper's): those whose centres lie within radius_m of the point, and always the voxel that
-    holds it (nothing when the point is outside the grid)."""
+    """bool (X, Y, Z): the voxels whose centres lie within radius_m of the point, and always the
+    voxel that holds it (nothing when the point is outside the grid); `contact_mark: point`."""
     idx = grid.world_to_index(point)
     flat = grid.flat_index(idx)
     own = (jnp.arange(grid.size) == flat).reshape(grid.shape)
@@ -232,6 +221,31 @@ def estimate_voxels(grid: VoxelGrid, point, radius_m: float) -> jax.Array:
         return own
     d2 = jnp.sum(jnp.square(grid.centers() - point), axis=-1)
     return own | (d2 <= radius_m * radius_m)
+
+
+def contact_marks(grid: VoxelGrid, robot: robot_lib.Robot, rule: str, radius_m: float, q_col,
+                  point, region) -> jax.Array:
+    """bool (X, Y, Z): the voxels one contact estimate marks occupied (`LoopConfig.contact_mark`;
+    the loop and the predictors' training data both mark with this).
+
+    region: where the obstacle can be, the voxels unknown and not known free (the execution's
+    own sweep included). The estimate lies on the robot's surface at q_col, but the surface's
+    voxels are mostly ones the motion certified free before it stopped, so the paper's reading
+    ("voxels at estimated contact locations") is kept on the obstacle's side: of the voxels that
+    q_col newly entered (which hold at least one occupied voxel: CHS's argument), those near
+    the estimate. Marks never leave `region` except under `point`, the literal reading.
+    """
+    if rule == "point":
+        return estimate_voxels(grid, point, radius_m)
+    if rule not in CONTACT_MARKS:
+        raise ValueError(f"contact_mark={rule!r}: must be one of {', '.join(CONTACT_MARKS)}")
+    entered = chs.hypothesis_voxels(grid, robot, q_col, 0, region)
+    d2 = jnp.sum(jnp.square(grid.centers() - point), axis=-1)
+    nearest = jnp.argmin(jnp.where(entered, d2, jnp.inf).reshape(-1))
+    marks = (jnp.arange(grid.size) == nearest).reshape(grid.shape) & jnp.any(entered)
+    if rule == "estimate" and radius_m > 0:
+        marks |= entered & (d2 <= radius_m * radius_m)
+    return marks
 
 
 def scene_mesh(devices=None) -> Mesh:
@@ -307,6 +321,7 @@ class Loop:
         z = jax.vmap(_z_of, in_axes=(0, 0, None))(task.q_start, task.q_goal, res)
         belief = Belief(z=z, free=zeros, contact=zeros, data=data,
                         n_kappa=jnp.zeros((b,), jnp.int32), n_invalid=jnp.zeros((b,), jnp.int32),
+                        n_marked=jnp.zeros((b,), jnp.int32),
                         estimate=jnp.zeros((b,) + self.grid.shape, jnp.float32))
         return shard_scenes(belief, self.mesh)
 
@@ -413,19 +428,16 @@ class Loop:
         data = jax.lax.cond(contact_now & chs_on,
                             lambda d: chs.add_hypothesis(d, slot, mask, key), lambda d: d, data)
         data = chs.subtract_free(data, free)
-        mark = contact_now & est.valid
-        if self.config.contact_mark == "snapped":
-            est_idx, has_voxel = contact_voxel(self.grid, self.robot, ex.q_col, est.point,
-                                               unknown & ~free)
-            contact = b.contact.at[est_idx[0], est_idx[1], est_idx[2]].max(mark & has_voxel)
-        else:
-            contact = b.contact | (mark & estimate_voxels(self.grid, est.point,
-                                                          self.config.contact_mark_radius_m))
-        contact &= unknown
+        marks = (contact_now & est.valid) & contact_marks(
+            self.grid, self.robot, self.config.contact_mark, self.config.contact_mark_radius_m,
+            ex.q_col, est.point, unknown & ~free)
+        contact = (b.contact | marks) & unknown
+        left_mark = jnp.any(marks & unknown & ~free)
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
         return b.replace(
             z=z_new, free=jnp.where(active, free, b.free), contact=contact, data=data,
-            n_kappa=b.n_kappa + (contact_now & chs_on), n_invalid=b.n_invalid + contact_now)
+            n_kappa=b.n_kappa + (contact_now & chs_on), n_invalid=b.n_invalid + contact_now,
+            n_marked=b.n_marked + left_mark)
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, task: Task, world, seeds: np.ndarray,
@@ -546,6 +558,7 @@ class Loop:
             _report(progress, it, stats, t_iter)
         failure[active] = "max_iters"
         m["failure"] = failure
+        m["num_marked"] = np.asarray(belief.n_marked, np.int32)
         m["total_s"] = m["plan_s"] + m["exec_s"] + m["pred_s"] + m["contact_s"]
         return m, belief
 

@@ -68,7 +68,8 @@ def generate(run: dict, config: data.DataConfig) -> dict:
     gen = data.Generator(run["domain"], config)
     sizes = {"train": run["n"], "val": run["val"], "test": run["test"]}
     shards = {s: [] for s in data.SPLITS}
-    stats = {"samples": 0, "seconds": 0.0, "contacts": 0, "target_voxels": 0}
+    stats = {"samples": 0, "seconds": 0.0, "contacts": 0, "target_voxels": 0, "touched": 0,
+             "touched_marked": 0}
     bar = tqdm(total=sum(sizes.values()), desc=f"gen_data {run['domain']}", unit="sample")
     for split_id, split in enumerate(data.SPLITS):
         n = sizes[split]
@@ -93,6 +94,10 @@ def generate(run: dict, config: data.DataConfig) -> dict:
                 stats["seconds"] += dt
                 stats["contacts"] += int(out["contact"][:keep].sum())
                 stats["target_voxels"] += int(out["target"][:keep].sum())
+                touched = out["target"][:keep].reshape(keep, -1).any(1)
+                marked = out["contact"][:keep].reshape(keep, -1).any(1)
+                stats["touched"] += int(touched.sum())
+                stats["touched_marked"] += int((touched & marked).sum())
                 bar.update(keep)
                 bar.set_postfix(samples_s=f"{stats['samples'] / stats['seconds']:.1f}")
             merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
@@ -109,7 +114,10 @@ def generate(run: dict, config: data.DataConfig) -> dict:
         print(json.dumps({"domain": run["domain"], "samples": stats["samples"],
                           "samples_per_s": round(rate, 2), "device": manifest["device"],
                           "contact_voxels_per_sample": stats["contacts"] / stats["samples"],
-                          "target_voxels_per_sample": stats["target_voxels"] / stats["samples"]}))
+                          "target_voxels_per_sample": stats["target_voxels"] / stats["samples"],
+                          "samples_touching_an_object": stats["touched"],
+                          "marked_fraction_of_touched":
+                              stats["touched_marked"] / max(stats["touched"], 1)}))
     return manifest
 
 

@@ -43,6 +43,7 @@ SCHEMA = pa.schema([
     ("contact_s", pa.float64()),
     ("total_s", pa.float64()),
     ("num_contacts", pa.int32()),
+    ("num_marked", pa.int32()),
     ("path_length", pa.float64()),
     ("expansions", pa.int64()),
     ("failure", pa.string()),
@@ -60,10 +61,11 @@ SCHEMA = pa.schema([
 `plan_s` is each batched plan call's wall time divided among the scenes active in it;
 `plan_wall_s` is the summed wall time of the plan calls the trial took part in (its latency).
 `contact_s` is the contact localizer's time (the paper's Contact Est.): each localize call's wall
-time divided among the scenes that had a contact in it.
+time divided among the scenes that had a contact in it. `num_marked` counts the contacts whose
+mark in the partial map survived when it was made (`blindjax.loop.contact_marks`).
 """
 
-ADDED_COLUMNS = ("plan_wall_s", "contact_s")
+ADDED_COLUMNS = ("plan_wall_s", "contact_s", "num_marked")
 """Columns added after trial tables were first written: a file without them reads as null."""
 
 FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
@@ -78,7 +80,7 @@ META_FILE = "store_meta.json"
 _TMP_MARK = ".tmp-"
 
 _INT_RANGE = {pa.int32(): (-(2**31), 2**31 - 1), pa.int64(): (-(2**63), 2**63 - 1)}
-_NONNEGATIVE = {"num_iters", "num_contacts", "expansions", "scene_index", "plan_s",
+_NONNEGATIVE = {"num_iters", "num_contacts", "num_marked", "expansions", "scene_index", "plan_s",
                 "plan_wall_s", "exec_s", "pred_s", "contact_s", "total_s", "path_length",
                 "batch_wall_s", "n_devices"}
 

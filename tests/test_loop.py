@@ -275,25 +275,34 @@ def test_an_expansion_budget_makes_trials_independent_of_the_clock(task):
 
 
 def test_contact_marks_and_first_link_sources(task):
-    """`estimate` marks the voxel holding the estimated point (the paper); `snapped` the
-    robot's nearest newly covered voxel; first_link=base spans the whole arm, so its CHS set
-    holds at least the voxels of the true first link's set."""
+    """`snapped` marks the robot's newly entered voxel nearest the estimate, `estimate` that one
+    and the newly entered voxels within 3 cm of it, `point` the estimate's own voxel (erased
+    here by free-wins); every contact that left a voxel counts in n_marked; first_link=base
+    spans the whole arm, so its CHS set holds at least the voxels of the true first link's."""
     one = sub(task, slice(0, 1))
     runs = {}
-    for mark, first in (("estimate", "true"), ("snapped", "true"), ("estimate", "base")):
-        m, belief = make_loop("chs", max_iters=1, contact_mark=mark, first_link=first).run(
+    for mark, first in (("estimate", "true"), ("snapped", "true"), ("point", "true"),
+                        ("estimate", "base")):
+        m, belief = make_loop("chs", max_iters=1, contact_mark=mark, first_link=first,
+                              contact_mark_radius_m=0.0 if mark == "point" else 0.03).run(
             *one, np.array([7]), return_belief=True)
         assert m["num_contacts"][0] == 1
-        runs[mark, first] = belief
-    for belief in runs.values():
-        assert np.asarray(belief.contact[0]).sum() == 1
-    est = np.argwhere(np.asarray(runs["estimate", "true"].contact[0]))[0]
-    snapped = np.argwhere(np.asarray(runs["snapped", "true"].contact[0]))[0]
-    assert np.abs(est - snapped).max() <= 3  # both near the same contact, 2 cm voxels
-    n_true = int(np.asarray(runs["estimate", "true"].data.kappa_valid[0]).sum())
-    n_base = int(np.asarray(runs["estimate", "base"].data.kappa_valid[0]).sum())
+        runs[mark, first] = (m, belief)
+    marks = {k: np.asarray(b.contact[0]) for k, (_, b) in runs.items()}
+    assert marks["snapped", "true"].sum() == 1
+    assert marks["estimate", "true"].sum() > 1
+    assert not (marks["snapped", "true"] & ~marks["estimate", "true"]).any()
+    w = {k: np.asarray(partial_map(b.free[0], b.contact[0], task[0].unknown))
+         for k, (_, b) in runs.items()}
+    for k in (("estimate", "true"), ("snapped", "true")):
+        assert (w[k][marks[k]] == 1.0).all() and runs[k][0]["num_marked"][0] == 1
+    left = int((w["point", "true"] == 1.0).sum())
+    assert runs["point", "true"][0]["num_marked"][0] == (left > 0)
+    n_true = int(np.asarray(runs["estimate", "true"][1].data.kappa_valid[0]).sum())
+    n_base = int(np.asarray(runs["estimate", "base"][1].data.kappa_valid[0]).sum())
     assert n_base >= n_true > 0
-    with pytest.raises(ValueError, match="contact_mark='voxel': must be one of estimate, snapped"):
+    with pytest.raises(ValueError,
+                       match="contact_mark='voxel': must be one of estimate, snapped, point"):
         LoopConfig(contact_mark="voxel")
 
 
@@ -317,3 +326,70 @@ def test_a_localizer_that_needs_signals_is_refused_with_a_backend_that_records_n
     with pytest.raises(ValueError, match="contact=cpf needs a backend that records joint "
                                          "signals.*backend=geometric records none"):
         Loop(GRID, ROBOT, LoopConfig(), OFFSET, SHAPE, executor=executor, localizer=cpf)
+
+
+def _robot_voxels_brute(grid, spheres, margin):
+    """numpy: the voxels of spheres (S, 4) by the voxelization rule written out per voxel
+    (voxel v is a sphere's when |v - g|^2 <= ((r + |c - centre(g)| + margin) / h)^2, g the
+    voxel holding the centre c), over the whole grid."""
+    h = grid.voxel_size
+    origin = np.asarray(grid.origin, np.float64)
+    idx = np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape], indexing="ij"), -1)
+    out = np.zeros(grid.shape, bool)
+    for c, r in zip(spheres[:, :3].astype(np.float64), spheres[:, 3].astype(np.float64)):
+        g = np.floor((c - origin) / h)
+        reach = (r + np.linalg.norm(c - (origin + (g + 0.5) * h)) + margin) / h
+        out |= ((idx - g) ** 2).sum(-1) <= reach * reach + 1e-6
+    return out
+
+
+@pytest.mark.slow
+def test_contact_marks_survive_the_free_space_around_them():
+    """Straight start-goal motions of real scenes (blocked by construction) against the oracle's
+    σ = 3 cm estimate, 24 draws per contact: `estimate` leaves a mark on the obstacle's side in
+    at least 90 % of the contacts with an unknown obstacle (measured: every one), inside the
+    voxels q_col newly entered (checked against a per-voxel numpy voxelization) and never in
+    known-free space; `point` at radius 0 (the estimate's own voxel, the literal reading and the
+    default before issue 23) is erased by free-wins in most."""
+    from blindjax.loop import contact_marks
+    from blindjax.world.scenes import get_domain, preset, sample_seeds
+
+    draws, rates = 24, {}
+    for domain in ("pipes", "shelf"):
+        dom = get_domain(domain)
+        grid = dom.grid()
+        scenes = sample_seeds(domain, np.arange(4, dtype=np.uint32), preset(domain, "v1"))
+        executor = sim.make_backend("geometric", grid, ROBOT)
+        world = executor.world_of(scenes)
+        t = np.linspace(0, 1, 9)[None, :, None]
+        q0, q1 = np.asarray(scenes.q_start)[:, None], np.asarray(scenes.q_goal)[:, None]
+        path = jnp.asarray((1 - t) * q0 + t * q1, jnp.float32)
+        b = path.shape[0]
+        ex = executor(path, jnp.full((b,), 9, jnp.int32), world, jax.random.split(jax.random.key(0), b))
+        unknown = np.asarray(scenes.unknown_mask())
+        occupied = np.asarray(scenes.occupancy)
+        localizer = contact.make_localizer("oracle", grid, ROBOT)
+        counts = {"estimate": 0, "point": 0, "n": 0}
+        for i in np.flatnonzero(np.asarray(ex.contact)):
+            q_col = np.asarray(ex.q_col[i])
+            free = np.asarray(ex.free[i]) & unknown
+            entered = _robot_voxels_brute(grid, np.asarray(R.link_spheres(ROBOT, q_col)),
+                                          W.swept_margin(grid)) & unknown & ~free
+            if not (entered & occupied[i]).any():
+                continue  # the contact is with known structure: nothing to mark
+            one = jax.tree.map(lambda x: jnp.repeat(x[i:i + 1], draws, 0), ex)
+            est = localizer(one, None, jax.random.split(jax.random.key(int(i)), draws))
+            for rule, radius in (("estimate", 0.03), ("point", 0.0)):
+                marks = np.asarray(jax.vmap(lambda p: contact_marks(
+                    grid, ROBOT, rule, radius, jnp.asarray(q_col), p,
+                    jnp.asarray(unknown & ~free)))(est.point))
+                survived = (marks & unknown & ~free).reshape(draws, -1).any(1)
+                counts[rule] += int(survived.sum())
+                if rule == "estimate":
+                    assert not (marks & ~entered).any()  # only newly entered voxels
+            counts["n"] += draws
+        assert counts["n"] >= 2 * draws, (domain, counts)
+        rates[domain] = {r: counts[r] / counts["n"] for r in ("estimate", "point")}
+    for domain, r in rates.items():
+        assert r["estimate"] >= 0.9, rates
+        assert r["point"] <= 0.3, rates

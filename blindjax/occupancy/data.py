@@ -2,7 +2,7 @@
 
 One sample: a random scene, 1–7 random actions executed with the geometric backend and the
 oracle localizer (the loop's own stages), folded into a partial map exactly as the loop folds
-an execution (`blindjax.loop.partial_map`, `estimate_voxels`), and the target: the occupancy of
+an execution (`blindjax.loop.partial_map`, `contact_marks`), and the target: the occupancy of
 the objects the robot touched, every other voxel free (the paper restricts supervision to the
 interacted objects).
 
@@ -34,7 +34,7 @@ import numpy as np
 import blindjax.robot as robot_lib
 from blindjax import contact, sim
 from blindjax.errors import config_error
-from blindjax.loop import CONTACT_MARKS, LoopConfig, contact_voxel, estimate_voxels, partial_map
+from blindjax.loop import CONTACT_MARKS, LoopConfig, contact_marks, partial_map
 from blindjax.world import signed_distance
 from blindjax.world.scenes import ROLE, get_domain, sample_seeds
 from blindjax.world.scenes.common import STRUCTURE
@@ -144,10 +144,8 @@ class Generator:
     def _mark(self, contact_map, free, q_col, point, mark, unknown):
         """One scene's contact voxels with this contact marked (`blindjax.loop`'s rule)."""
         cfg = self.config
-        if cfg.contact_mark == "snapped":
-            idx, has = contact_voxel(self.grid, self.robot, q_col, point, unknown & ~free)
-            return contact_map.at[idx[0], idx[1], idx[2]].max(mark & has) & unknown
-        marks = estimate_voxels(self.grid, point, cfg.contact_mark_radius_m)
+        marks = contact_marks(self.grid, self.robot, cfg.contact_mark, cfg.contact_mark_radius_m,
+                              q_col, point, unknown & ~free)
         return (contact_map | (mark & marks)) & unknown
 
     def _run_batch(self, true_dist, witness, prims, label, unknown, keys):

@@ -27,7 +27,7 @@ def trial(i, **changes):
         "success": i % 3 != 0, "num_iters": 1 + i % 5, "plan_s": 0.1 * i,
         "plan_wall_s": 0.25 * i, "exec_s": 10.0 + i,
         "pred_s": 0.0, "contact_s": 0.01 * i, "total_s": 10.0 + 1.11 * i, "num_contacts": i % 4,
-        "path_length": 1.0 + i, "expansions": 100 * i,
+        "num_marked": i % 3, "path_length": 1.0 + i, "expansions": 100 * i,
         "failure": "" if i % 3 != 0 else "max_iters", "scene_seed": 1000 + i, "scene_index": i,
         "domain": "pipes", "planner": "chs", "predictor": "none", "backend": "geometric",
         "batch_wall_s": 2.5, "n_devices": 1,
@@ -253,8 +253,8 @@ def test_meta_guards_resume_with_changed_settings(tmp_path):
 
 
 OLD_SCHEMA = pa.schema([f for f in SCHEMA if f.name not in ADDED_COLUMNS])
-"""The trial table before plan_wall_s and contact_s (the committed results/tables were written
-with it)."""
+"""The trial table before plan_wall_s, contact_s and num_marked (the committed results/tables
+were written with it)."""
 
 
 def old_rows(indices):
@@ -266,7 +266,7 @@ def old_rows(indices):
 
 
 def test_file_without_an_added_column_reads_it_as_null(tmp_path):
-    assert ADDED_COLUMNS == ("plan_wall_s", "contact_s")
+    assert ADDED_COLUMNS == ("plan_wall_s", "contact_s", "num_marked")
     pq.write_table(old_rows([1, 0]), tmp_path / TRIALS_FILE)
     table = TrialStore(tmp_path).read()
     assert table.schema == SCHEMA

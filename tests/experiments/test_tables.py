@@ -52,7 +52,8 @@ def rows_of(variant, backend="geometric", seed_offset=0, trials=None):
             "success": failure == "", "num_iters": iters, "plan_s": plan,
             "plan_wall_s": plan_wall, "exec_s": exe, "pred_s": pred, "total_s": total,
             "contact_s": 0.5 * (iters - 1),
-            "num_contacts": iters - 1, "path_length": 1.0, "expansions": 1000,
+            "num_contacts": iters - 1, "num_marked": iters - 1, "path_length": 1.0,
+            "expansions": 1000,
             "failure": failure,
             "scene_seed": seed_offset + i, "scene_index": i, "domain": domain,
             "planner": planner, "predictor": predictor, "backend": backend,
@@ -64,7 +65,7 @@ def rows_of(variant, backend="geometric", seed_offset=0, trials=None):
 def write_old_table(job, rows):
     """A job directory as written before plan_wall_s and contact_s: trials.parquet without them."""
     job.mkdir(parents=True)
-    pq.write_table(validate_rows(rows).drop_columns(["plan_wall_s", "contact_s"]),
+    pq.write_table(validate_rows(rows).drop_columns(["plan_wall_s", "contact_s", "num_marked"]),
                    job / TRIALS_FILE)
 
 

@@ -3,10 +3,13 @@
 predict → plan → execute → localize → update → ..., until the goal is reached, the iteration
 limit passes, or planning fails. The stages come in from outside, each selected by a registry:
 
-    stage     protocol (B scenes leading)                                  registry
-    execute   Executor(paths, n_vertices, world, keys) -> Execution        blindjax.sim
+    stage     protocol (B scenes leading)                                  package
+    plan      LatticePlanner: edge cost, occupancy use, contact folding    blindjax.planning
+    execute   Executor(paths, n_vertices, world, keys) -> Execution        blindjax.sim, .hardware
     localize  Localizer(execution, known_free, keys) -> ContactEstimate    blindjax.contact
     predict   Predictor(partial_maps, keys) -> estimates                   blindjax.occupancy
+
+(all registered by name in `blindjax.stages`).
 
 This module composes them and keeps the per-scene bookkeeping; it reads what a robot can
 observe (`Execution` without its `truth`) and the contact estimate, never the true world.
@@ -29,8 +32,17 @@ import blindjax.robot as robot_lib
 from blindjax.contact import ContactEstimate, Localizer
 from blindjax.errors import config_error
 from blindjax.occupancy import NoPredictor, Predictor, check_prediction, reimpose_known
-from blindjax.planning import chs, costs, search
+from blindjax.occupancy.partial_map import (
+    CONTACT_MARK,
+    CONTACT_MARK_RADIUS_M,
+    check_mark,
+    contact_marks,
+    partial_map,
+)
+from blindjax.planning import costs, search
+from blindjax.planning.costs import ContactRecord, LatticePlanner
 from blindjax.planning.lattice import Lattice
+from blindjax.planning.task import Task, task_of
 from blindjax.sim import Execution, Executor
 from blindjax.world import VoxelGrid, distance_field, lever_arms
 
@@ -38,73 +50,44 @@ FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no
 NO_CLOCK_S = 1e9  # "no wall-clock limit" for search.plan, which needs a finite one
 _FAILURE_OF_STATUS = ((search.NO_PATH, "no_path"), (search.TIMEOUT, "plan_timeout"),
                       (search.CAPACITY, "plan_capacity"), (search.BUDGET, "plan_budget"))
-CONTACT_MARKS = ("estimate", "snapped", "point")
 FIRST_LINK_SOURCES = ("true", "estimate", "base")
 
 
 @dataclasses.dataclass(frozen=True)
 class LoopConfig:
-    """Settings of the loop and its Weighted A* (the `loop:` section of conf/; defaults are
-    the paper's setup where it gives one).
+    """Settings of the loop (the `loop:` section of conf/; defaults are the paper's setup where
+    it gives one).
 
     max_iters: a trial fails after this many plan–execute iterations (paper: 20).
-    plan_timeout_s: wall-clock limit of one plan call (paper: 5 s).
-    eps: WA* heuristic weight; the paper does not give it; 2 trades cost for speed.
-    pop_batch: nodes popped and expanded per search step and scene (256+ on a GPU).
-    capacity: node-table slots per scene; a full table ends the search (`plan_capacity`).
-      A batched pop adds up to pop_batch * 12 nodes per step and advances about one edge:
-      2^16 suits pop_batch 64, pop_batch 256 needs 2^19.
-    path_max: longest path (vertices) a plan returns.
+    search: the settings of each plan call (`search.SearchSettings`: eps, pop_batch, capacity,
+      path_max, the timeout (paper: 5 s) and the deterministic expansion budget, compact_to).
+      In conf/ they are `loop.` keys too: `loop.eps`, `loop.plan_timeout_s`,
+      `loop.plan_max_expansions`, ... With an expansion budget the wall clock no longer limits
+      a plan, so two runs of a job give identical trials on any machine. Every row of a table
+      should use the same compact_to.
     n_kappa: CHS hypothesis slots per scene (one per contact); kappa_capacity: voxels per set.
     resolution: (6,) lattice step per joint (rad); None = `default_resolution(robot, grid)`.
-    plan_max_expansions: a deterministic budget of expanded nodes per plan call and scene
-      (failure `plan_budget` when spent); with it the wall clock no longer limits a plan, so
-      two runs of a job give identical trials on any machine. None = the timeout alone.
-    compact_to: once at most this many scenes of a batched plan still run they continue in a
-      batch of this size (`search.plan`); 0 = off. Every row of a table should use the same.
-    contact_mark: how a contact is marked in the partial map (`contact_marks`; Ŵ reads it,
-      and so does every predictor's input). `estimate` (default): of the voxels the colliding
-      configuration q_col newly entered (the robot's voxels there that are unknown and not
-      known free), those within contact_mark_radius_m of the estimated point, and always the
-      nearest one. `snapped`: that nearest voxel alone. `point`: the voxel holding the estimate
-      (and any within the radius), the paper's words taken literally; the estimate lies on the
-      robot's surface, in space the motion certified free, so free wins and the mark is erased
-      in almost every contact (issue 23: 1 % of oracle contacts).
-    contact_mark_radius_m: see contact_mark (default 0.03 m, the paper's σ of the estimate).
+    contact_mark, contact_mark_radius_m: how a contact is marked in the partial map, which Ŵ
+      and every predictor read (`blindjax.occupancy.partial_map`: `estimate`, the default, the
+      voxels q_col newly entered within 3 cm of the estimate; `snapped`; `point`).
     first_link: where CHS takes the first colliding link of a hypothesis set from: `true`
       (the simulation's truth, as the paper's simulation), `estimate` (the link of the contact
       estimate, as on a real arm) or `base` (link 1: the whole arm).
-    cost: the planner variant's cost model (`planner:` in conf/).
     """
 
     max_iters: int = 20
-    plan_timeout_s: float = 5.0
-    eps: float = 2.0
-    pop_batch: int = 64
-    capacity: int = 2 ** 16
-    path_max: int = 512
+    search: search.SearchSettings = search.SearchSettings()
     n_kappa: int = 20
     kappa_capacity: int = 128
     resolution: tuple[float, ...] | None = None
-    plan_max_expansions: int | None = None
-    compact_to: int = 8
-    contact_mark: str = "estimate"
-    contact_mark_radius_m: float = 0.03
+    contact_mark: str = CONTACT_MARK
+    contact_mark_radius_m: float = CONTACT_MARK_RADIUS_M
     first_link: str = "true"
-    cost: costs.CostConfig = costs.CostConfig()
 
     def __post_init__(self):
         if self.max_iters < 1:
             raise config_error("max_iters", self.max_iters, ">= 1")
-        if not (self.plan_timeout_s > 0 and np.isfinite(self.plan_timeout_s)):
-            raise config_error("plan_timeout_s", self.plan_timeout_s, "finite and > 0")
-        if not (self.eps >= 1 and np.isfinite(self.eps)):
-            raise config_error("eps", self.eps, "finite and >= 1 (the WA* weight)")
-        if self.pop_batch < 1:
-            raise config_error("pop_batch", self.pop_batch, ">= 1")
-        if self.capacity < self.pop_batch:
-            raise config_error("capacity", self.capacity, f">= pop_batch ({self.pop_batch})")
-        for name in ("path_max", "n_kappa", "kappa_capacity"):
+        for name in ("n_kappa", "kappa_capacity"):
             if getattr(self, name) < 2:
                 raise config_error(name, getattr(self, name), ">= 2")
         if self.resolution is not None:
@@ -113,15 +96,7 @@ class LoopConfig:
                 raise config_error("resolution", self.resolution,
                                    "6 positive radians (one per joint) or null (the default)")
             object.__setattr__(self, "resolution", res)
-        if self.plan_max_expansions is not None and not 1 <= self.plan_max_expansions < 2 ** 31 - 1:
-            raise config_error("plan_max_expansions", self.plan_max_expansions,
-                               "a positive int below 2^31 - 1, or null (no budget)")
-        if self.compact_to < 0:
-            raise config_error("compact_to", self.compact_to, ">= 0 (0 = off)")
-        if self.contact_mark not in CONTACT_MARKS:
-            raise config_error("contact_mark", self.contact_mark, f"one of {', '.join(CONTACT_MARKS)}")
-        if not (self.contact_mark_radius_m >= 0 and np.isfinite(self.contact_mark_radius_m)):
-            raise config_error("contact_mark_radius_m", self.contact_mark_radius_m, ">= 0")
+        check_mark(self.contact_mark, self.contact_mark_radius_m)
         if self.first_link not in FIRST_LINK_SOURCES:
             raise config_error("first_link", self.first_link,
                                f"one of {', '.join(FIRST_LINK_SOURCES)}")
@@ -137,38 +112,6 @@ def default_resolution(robot: robot_lib.Robot, grid: VoxelGrid) -> np.ndarray:
     arm = lever_arms(robot).max(axis=1)
     res = 1.6 * grid.voxel_size / np.maximum(arm, 1e-9)
     return np.clip(res, 0.02, 0.3)
-
-
-@struct.dataclass(frozen=True)
-class Task:
-    """What the planner knows of B scenes (B leading on every array; the grid is shared).
-
-    known_dist: (B, X, Y, Z) distance fields of the known occupancy (the cabinet's walls);
-    unknown: (X, Y, Z) bool mask of the unknown region; q_start / q_goal: (B, 6). What the
-    unknown region holds reaches only the execution backend, through its own world handle.
-    """
-
-    known_dist: jax.Array
-    unknown: jax.Array
-    q_start: jax.Array
-    q_goal: jax.Array
-
-
-_distance_fields = jax.jit(jax.vmap(distance_field, in_axes=(None, 0)))
-
-
-def task_of(scenes, full_knowledge: bool = False) -> Task:
-    """The Task of a batch of `blindjax.world.scenes.Scenes`: the distance fields of its known
-    occupancy (computed on the device), its unknown region, start and goal.
-
-    full_knowledge: take the true occupancy as known (the solvability filter's question: is
-    there a path in G when every obstacle is known?).
-    """
-    occ = scenes.occupancy if full_knowledge else scenes.known_occupancy
-    return Task(known_dist=_distance_fields(scenes.grid, jnp.asarray(occ)),
-                unknown=jnp.asarray(scenes.unknown_mask()),
-                q_start=jnp.asarray(scenes.q_start, jnp.float32),
-                q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
 
 
 @struct.dataclass(frozen=True)
@@ -202,52 +145,6 @@ def _action_of(dz):
     return (2 * j + (dz[j] < 0)).astype(jnp.int32)
 
 
-def partial_map(free, contact, unknown):
-    """Ŵ before prediction: 0.5 unknown, 0 known-free, 1 at estimated contacts (unknown region;
-    0 elsewhere, where the world is known). A voxel swept free after a contact was marked in it
-    is free: a completed sweep is certain, a contact estimate is not."""
-    w = jnp.where(contact, 1.0, 0.5)
-    w = jnp.where(free, 0.0, w)
-    return jnp.where(unknown, w, 0.0).astype(jnp.float32)
-
-
-def estimate_voxels(grid: VoxelGrid, point, radius_m: float) -> jax.Array:
-    """bool (X, Y, Z): the voxels whose centres lie within radius_m of the point, and always the
-    voxel that holds it (nothing when the point is outside the grid); `contact_mark: point`."""
-    idx = grid.world_to_index(point)
-    flat = grid.flat_index(idx)
-    own = (jnp.arange(grid.size) == flat).reshape(grid.shape)
-    if radius_m <= 0:
-        return own
-    d2 = jnp.sum(jnp.square(grid.centers() - point), axis=-1)
-    return own | (d2 <= radius_m * radius_m)
-
-
-def contact_marks(grid: VoxelGrid, robot: robot_lib.Robot, rule: str, radius_m: float, q_col,
-                  point, region) -> jax.Array:
-    """bool (X, Y, Z): the voxels one contact estimate marks occupied (`LoopConfig.contact_mark`;
-    the loop and the predictors' training data both mark with this).
-
-    region: where the obstacle can be, the voxels unknown and not known free (the execution's
-    own sweep included). The estimate lies on the robot's surface at q_col, but the surface's
-    voxels are mostly ones the motion certified free before it stopped, so the paper's reading
-    ("voxels at estimated contact locations") is kept on the obstacle's side: of the voxels that
-    q_col newly entered (which hold at least one occupied voxel: CHS's argument), those near
-    the estimate. Marks never leave `region` except under `point`, the literal reading.
-    """
-    if rule == "point":
-        return estimate_voxels(grid, point, radius_m)
-    if rule not in CONTACT_MARKS:
-        raise ValueError(f"contact_mark={rule!r}: must be one of {', '.join(CONTACT_MARKS)}")
-    entered = chs.hypothesis_voxels(grid, robot, q_col, 0, region)
-    d2 = jnp.sum(jnp.square(grid.centers() - point), axis=-1)
-    nearest = jnp.argmin(jnp.where(entered, d2, jnp.inf).reshape(-1))
-    marks = (jnp.arange(grid.size) == nearest).reshape(grid.shape) & jnp.any(entered)
-    if rule == "estimate" and radius_m > 0:
-        marks |= entered & (d2 <= radius_m * radius_m)
-    return marks
-
-
 def scene_mesh(devices=None) -> Mesh:
     """A 1-D mesh (axis "scene") over `devices` (default: every local device)."""
     devices = list(jax.local_devices() if devices is None else devices)
@@ -277,31 +174,30 @@ def _pad_scenes(tree, n: int):
 class Loop:
     """Builds the jitted stages for one grid, robot and configuration, then runs batches.
 
-    executor, localizer, predictor: the stages (`blindjax.sim.make_backend`,
-    `blindjax.contact.make_localizer`, `blindjax.occupancy.make_predictor`; predictor None =
-    `predictor=none`).
+    planner, executor, localizer, predictor: the stages (`blindjax.stages` builds them by name;
+    predictor None = `predictor=none`).
     mesh: split the scenes of each batch across its devices (`scene_mesh()`); batches are
     padded to a multiple of the device count. None = the default device only.
     """
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: LoopConfig,
                  unknown_offset: tuple[int, int, int], unknown_shape: tuple[int, int, int], *,
-                 executor: Executor, localizer: Localizer, predictor: Predictor | None = None,
-                 mesh: Mesh | None = None):
+                 planner: LatticePlanner, executor: Executor, localizer: Localizer,
+                 predictor: Predictor | None = None, mesh: Mesh | None = None):
         self.grid, self.robot, self.config = grid, robot, config
         if getattr(localizer, "needs_signals", False) and not executor.records_signals:
             raise ValueError(f"contact={localizer.name} needs a backend that records joint "
                              f"signals (backend=mjx); backend={executor.name} records none")
         predictor = NoPredictor() if predictor is None else predictor
-        self.executor, self.localizer, self.predictor = executor, localizer, predictor
+        self.planner, self.executor, self.localizer = planner, executor, localizer
+        self.predictor = predictor
         self.mesh = mesh
         self.offset, self.shape = tuple(unknown_offset), tuple(unknown_shape)
         res = config.resolution or default_resolution(robot, grid)
         self.resolution = np.asarray(res, np.float64)
-        self.edge_cost = costs.make_edge_cost(grid, robot, config.cost, predictor.informative,
-                                              self.resolution)
+        self.edge_cost = planner.make_edge_cost(predictor.informative, self.resolution)
         self.heuristic = costs.make_heuristic(self.resolution)
-        self.uses_estimate = config.cost.uses_occupancy(predictor.informative)
+        self.uses_estimate = planner.uses_occupancy(predictor.informative)
         self._update = jax.jit(jax.vmap(self._update_one))
         self._partial = jax.jit(jax.vmap(partial_map, in_axes=(0, 0, None)))
         self._reimpose = jax.jit(self._reimpose_crop)
@@ -371,20 +267,19 @@ class Loop:
         """The one planning entry: Weighted A* with this loop's edge cost, heuristic and
         settings (the loop, the runner's solvability filter and the benchmarks call it).
 
-        data: packed cost data (`chs.pack_sets`). timeout_s: default the loop's
+        data: packed cost data (`costs.pack_sets`). timeout_s: default the loop's
         plan_timeout_s, or no wall-clock limit under plan_max_expansions. max_steps: a
         deterministic budget of search steps per scene. compact_to, pop_batch: default the
         loop's.
         """
-        cfg = self.config
+        settings = self.config.search
         if timeout_s is None:
-            timeout_s = cfg.plan_timeout_s if cfg.plan_max_expansions is None else NO_CLOCK_S
-        return search.plan(
-            lattice, self.edge_cost, data, z_goal, eps=cfg.eps, heuristic_fn=self.heuristic,
-            pop_batch=cfg.pop_batch if pop_batch is None else pop_batch, capacity=cfg.capacity,
-            timeout_s=timeout_s, max_steps=max_steps, path_max=cfg.path_max,
-            compact_to=cfg.compact_to if compact_to is None else compact_to,
-            max_expansions=cfg.plan_max_expansions)
+            timeout_s = settings.timeout_s if settings.max_expansions is None else NO_CLOCK_S
+        overrides = {k: v for k, v in (("compact_to", compact_to), ("pop_batch", pop_batch))
+                     if v is not None}
+        settings = dataclasses.replace(settings, timeout_s=timeout_s, **overrides)
+        return search.plan(lattice, self.edge_cost, data, z_goal, heuristic_fn=self.heuristic,
+                           settings=settings, max_steps=max_steps)
 
     def plan(self, task: Task, belief: Belief, active: np.ndarray, **search_kw):
         """Plan from each scene's current vertex with what its belief holds."""
@@ -393,7 +288,7 @@ class Loop:
         # of them, so that few variants compile).
         used = int(np.max(np.asarray(belief.n_kappa)[active], initial=0))
         h = 0 if used == 0 else min(1 << (used - 1).bit_length(), self.config.n_kappa)
-        data = chs.pack_sets(belief.data.replace(z_offset=belief.z), h)
+        data = costs.pack_sets(belief.data.replace(z_offset=belief.z), h)
         return self.search(lattice, data, z_goal, **search_kw)
 
     def paths(self, task: Task, belief: Belief, result: search.PlanResult):
@@ -414,20 +309,14 @@ class Loop:
         z_abs = z_from_rel + b.z
         action = _action_of(path_z[e + 1] - path_z[e])
         contact_now = ex.contact & active
-        chs_on = self.config.cost.planner == "chs"
-        data = b.data
-        data = jax.lax.cond(
-            contact_now,
-            lambda d: chs.add_invalid_edge(d, jnp.minimum(b.n_invalid, d.invalid_z.shape[0] - 1),
-                                           z_abs, action),
-            lambda d: d, data)
         first = {"true": est.first_link, "estimate": est.link,
                  "base": jnp.int32(1)}[self.config.first_link]
-        mask = chs.hypothesis_voxels(self.grid, self.robot, ex.q_col, first, unknown & ~free)
-        slot = jnp.minimum(b.n_kappa, data.kappa_idx.shape[0] - 1)
-        data = jax.lax.cond(contact_now & chs_on,
-                            lambda d: chs.add_hypothesis(d, slot, mask, key), lambda d: d, data)
-        data = chs.subtract_free(data, free)
+        record = ContactRecord(
+            observed=contact_now, z_abs=z_abs, action=action, q_col=ex.q_col, first_link=first,
+            region=unknown & ~free,
+            kappa_slot=jnp.minimum(b.n_kappa, b.data.kappa_idx.shape[0] - 1),
+            invalid_slot=jnp.minimum(b.n_invalid, b.data.invalid_z.shape[0] - 1), key=key)
+        data = costs.subtract_free(self.planner.fold_contact(b.data, record), free)
         marks = (contact_now & est.valid) & contact_marks(
             self.grid, self.robot, self.config.contact_mark, self.config.contact_mark_radius_m,
             ex.q_col, est.point, unknown & ~free)
@@ -436,7 +325,8 @@ class Loop:
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
         return b.replace(
             z=z_new, free=jnp.where(active, free, b.free), contact=contact, data=data,
-            n_kappa=b.n_kappa + (contact_now & chs_on), n_invalid=b.n_invalid + contact_now,
+            n_kappa=b.n_kappa + (contact_now & self.planner.adds_hypotheses),
+            n_invalid=b.n_invalid + contact_now,
             n_marked=b.n_marked + left_mark)
 
     # -- the loop -------------------------------------------------------------------------
@@ -494,7 +384,7 @@ class Loop:
         res = jnp.asarray(self.resolution, jnp.float32)
         snap = task.q_goal + belief.z * res
         path = jnp.stack([task.q_start, snap], axis=1)
-        pad = jnp.repeat(snap[:, None], cfg.path_max - 1, axis=1)
+        pad = jnp.repeat(snap[:, None], cfg.search.path_max - 1, axis=1)
         snap_keys = jax.vmap(lambda k: jax.random.fold_in(k, 10_000))(keys)
         ex = self.executor(jnp.concatenate([path, pad], 1), jnp.full((b,), 2, jnp.int32),
                            world, snap_keys)
@@ -572,3 +462,7 @@ def _z_of_path(path_z, ex):
     """Relative lattice vertex where the robot stands after execution."""
     last = jnp.maximum(ex.n_done, 0)
     return path_z[last]
+
+
+__all__ = ["Belief", "FAILURES", "Loop", "LoopConfig", "Task", "default_resolution", "scene_mesh",
+           "shard_scenes", "task_of"]

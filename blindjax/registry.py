@@ -1,8 +1,10 @@
-"""Registries of interchangeable stages (backends, contact localizers, predictors), by name.
+"""Registries of interchangeable stages (planners, backends, contact localizers, predictors),
+by name.
 
 Each entry pairs a factory with the frozen dataclass of its settings, so that a runner can
 build the settings from a config and the stage from the settings, and an unknown name is an
-error that lists what is registered.
+error that lists what is registered. The built-in stages are registered in one place,
+`blindjax.stages`.
 """
 
 from __future__ import annotations
@@ -42,3 +44,12 @@ class Registry:
     def config(self, name: str, **settings):
         """The entry's settings dataclass built from `settings` (its defaults elsewhere)."""
         return self.get(name).config(**settings)
+
+    def make(self, name: str, *args, config=None):
+        """The stage `name` built by its factory from `args` (e.g. grid, robot) and `config`,
+        its settings dataclass (None = the defaults)."""
+        entry = self.get(name)
+        if config is not None and not isinstance(config, entry.config):
+            raise TypeError(f"{self.kind} {name!r} takes a {entry.config.__name__}, "
+                            f"got {type(config).__name__}")
+        return entry.factory(*args, entry.config() if config is None else config)

@@ -24,10 +24,14 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax import contact, sim, world
+from blindjax import world
+from blindjax.contact import OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, Task, task_of
 from blindjax.planning import chs, costs, search
+from blindjax.planning.chs import CHS
 from blindjax.planning.lattice import action_delta
+from blindjax.planning.search import SearchSettings
+from blindjax.sim import GeometricBackend
 from blindjax.world import scenes as scene_lib
 from blindjax.world.scenes import generate
 
@@ -132,7 +136,7 @@ def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostDat
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), data)
     data = data.replace(known_dist=task.known_dist)
     if n == 0:
-        return data  # one empty slot; chs.pack_sets(data, 0) drops it
+        return data  # one empty slot; costs.pack_sets(data, 0) drops it
     margin = world.swept_margin(grid)
     n_try, n_walk = 256, 48
     region = task.unknown
@@ -167,7 +171,7 @@ def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostDat
             first = jnp.min(jnp.where(at, robot.sphere_link, 99))
             mask = chs.hypothesis_voxels(grid, robot, walk[i, t_col[i]], first, region & ~free)
             d = chs.add_hypothesis(d, slot, mask & ok[i], jax.random.fold_in(k, slot))
-        return chs.subtract_free(d, free)
+        return costs.subtract_free(d, free)
 
     keys = jax.random.split(key, b)
     out = [one(jax.tree.map(lambda x, i=i: x[i], data), task.q_start[i], task.q_goal[i],
@@ -176,10 +180,10 @@ def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostDat
 
 
 def make_loop(scenes, robot, config: LoopConfig) -> Loop:
-    """The loop of the benchmarks: the geometric backend and the oracle localizer."""
+    """The loop of the benchmarks: CHS, the geometric backend and the oracle localizer."""
     return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
-                executor=sim.make_backend("geometric", scenes.grid, robot),
-                localizer=contact.make_localizer("oracle", scenes.grid, robot))
+                planner=CHS(scenes.grid, robot), executor=GeometricBackend(scenes.grid, robot),
+                localizer=OracleLocalizer(scenes.grid, robot))
 
 
 def _status_counts(status) -> dict[str, int]:
@@ -198,7 +202,8 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     sc = scene_lib.sample(domain, jax.random.key(3), max(n_scenes, batch))
     grid = sc.grid
     task, true_dist = task_of(sc), task_of(sc, full_knowledge=True).known_dist
-    cfg = LoopConfig(pop_batch=pop_batch, capacity=capacity, eps=eps)
+    cfg = LoopConfig(search=SearchSettings(pop_batch=pop_batch, capacity=capacity, eps=eps))
+    st = cfg.search
     loop = make_loop(sc, robot, cfg)
     belief = loop.init_belief(task)
     lattice, z_goal = loop.lattices(task, belief)
@@ -206,10 +211,10 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     for n_k in kappas:
         data = hypotheses(grid, robot, task, true_dist, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
-        data = chs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop does
+        data = costs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop does
         voxel_slots = data.kappa_idx.shape[-2]
 
-        def run(sl, data=data, compact_to=8, pop=cfg.pop_batch):
+        def run(sl, data=data, compact_to=8, pop=st.pop_batch):
             lat = jax.tree.map(lambda x: x[sl], lattice)
             d = jax.tree.map(lambda x: x[sl], data)
             return loop.search(lat, d, z_goal[sl], pop_batch=pop, compact_to=compact_to)
@@ -250,9 +255,9 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
         print(results[-1], flush=True)
         # Written after every kappa, so a run cut short still leaves what it measured.
         path = write_bench(f"plan_{domain}" + ("" if eps == 2.0 else f"_eps{eps:g}"), {
-            "domain": domain, "eps": cfg.eps, "pop_batch": cfg.pop_batch,
-            "capacity": cfg.capacity, "resolution_rad": loop.resolution.tolist(),
-            "timeout_s": cfg.plan_timeout_s,
+            "domain": domain, "eps": st.eps, "pop_batch": st.pop_batch,
+            "capacity": st.capacity, "resolution_rad": loop.resolution.tolist(),
+            "timeout_s": st.timeout_s,
             "hypotheses": "up to n_kappa sets from first contacts of straight motions from "
                           "q_start, minus the voxels those motions swept (bench.hypotheses)",
             "note": "time per plan call from q_start with the given CHS hypothesis sets; "
@@ -284,7 +289,7 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     rows = []
     for n_k in kappas:
         data = hypotheses(sc.grid, robot, task, true_dist, n_k, jax.random.key(n_k))
-        data = chs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
+        data = costs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
         rows.append({"n_kappa": n_k, "voxel_slots": data.kappa_idx.shape[-2],
                      "edge_cost_ms": 1e3 * timed(edge_cost, data, *args)})
     return write_bench(f"plan_step_{domain}", {

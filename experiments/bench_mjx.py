@@ -23,8 +23,10 @@ import numpy as np
 from mujoco import mjx
 
 import blindjax.robot as robot_lib
-from blindjax import contact, sim
+from blindjax.contact import OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, task_of
+from blindjax.planning.chs import CHS
+from blindjax.sim import MjxBackend
 from blindjax.sim.mjx_scene import with_scene
 from blindjax.world import scenes as scene_lib
 from experiments.bench import write_bench
@@ -47,7 +49,7 @@ def witness_paths(scenes, b: int, n_vertices: int = 64):
 def bench_step(domain: str, batches: list[int], repeats: int = 3):
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(0), min(8, max(batches)))
-    backend = sim.make_backend("mjx", sc.grid, robot)
+    backend = MjxBackend(sc.grid, robot)
     world = backend.world_of(sc)
     model = mjx.put_model(backend.scene_model)
     rows = []
@@ -100,9 +102,10 @@ def bench_loop(domain: str, batch: int, iters: int):
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(2), batch)
     cfg = LoopConfig(max_iters=iters)
-    backend = sim.make_backend("mjx", sc.grid, robot)
-    loop = Loop(sc.grid, robot, cfg, sc.unknown_offset, sc.unknown_shape, executor=backend,
-                localizer=contact.make_localizer("oracle", sc.grid, robot))
+    backend = MjxBackend(sc.grid, robot)
+    loop = Loop(sc.grid, robot, cfg, sc.unknown_offset, sc.unknown_shape,
+                planner=CHS(sc.grid, robot), executor=backend,
+                localizer=OracleLocalizer(sc.grid, robot))
     task, world = task_of(sc), backend.world_of(sc)
     seeds = np.arange(batch)
     loop.run(task, world, seeds)  # compiles every stage

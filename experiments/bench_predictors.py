@@ -25,6 +25,7 @@ import numpy as np
 
 from blindjax import occupancy
 from blindjax.occupancy import checkpoint as ckpt
+from blindjax.occupancy.kinds import KINDS
 from blindjax.world.scenes import get_domain
 from experiments import train
 
@@ -51,7 +52,7 @@ def _time(fn, repeats: int) -> float:
 
 def _fresh_checkpoints(root: Path, domain: str, shape) -> dict:
     paths = {}
-    for kind in ("cnn", "diffusion"):
+    for kind in KINDS:
         cfg = train.model_config(dict(train.DEFAULTS, predictor=kind))
         paths[kind] = root / kind
         ckpt.save_model(paths[kind], kind, cfg, ckpt.build(kind, cfg), domain=domain, shape=shape)
@@ -93,9 +94,8 @@ def main(argv=None) -> int:
               "chunk": args.chunk, "cnn": {}, "diffusion": {}, "train_samples_per_s": {}}
     with tempfile.TemporaryDirectory() as tmp:
         paths = (_fresh_checkpoints(Path(tmp), args.domain, shape) if args.fresh else
-                 {k: ckpt.shipped_path(k, args.domain) for k in ("cnn", "diffusion")})
-        cnn = occupancy.make_predictor("cnn", args.domain,
-                                       occupancy.CNNConfig(checkpoint=str(paths["cnn"])))
+                 {k: ckpt.shipped_path(k, args.domain) for k in KINDS})
+        cnn = occupancy.CNNPredictor(args.domain, occupancy.CNNConfig(checkpoint=str(paths["cnn"])))
         for b in (int(v) for v in args.batches.split(",") if v):
             x, keys = _maps(b, shape), jax.random.split(jax.random.key(0), b)
             dt = _time(lambda x=x, keys=keys: cnn(x, keys), args.repeats)
@@ -104,13 +104,13 @@ def main(argv=None) -> int:
         cfg = occupancy.DiffusionPredictorConfig(checkpoint=str(paths["diffusion"]),
                                                  n_samples=args.n_samples, steps=args.steps,
                                                  guidance=args.guidance, chunk=args.chunk)
-        diff = occupancy.make_predictor("diffusion", args.domain, cfg)
+        diff = occupancy.DiffusionPredictor(args.domain, cfg)
         for b in (int(v) for v in args.diffusion_batches.split(",") if v):
             x, keys = _maps(b, shape), jax.random.split(jax.random.key(0), b)
             dt = _time(lambda x=x, keys=keys: diff(x, keys), max(1, args.repeats // 2))
             record["diffusion"][f"B={b}"] = {"call_ms": 1e3 * dt, "per_scene_ms": 1e3 * dt / b}
             print(json.dumps({"diffusion": b, **record["diffusion"][f"B={b}"]}), flush=True)
-    for kind in ("cnn", "diffusion"):
+    for kind in KINDS:
         record["train_samples_per_s"][kind] = train_throughput(kind, shape, args.train_batch,
                                                                args.repeats)
         print(json.dumps({"train": kind, "samples_per_s": record["train_samples_per_s"][kind]}),

@@ -7,8 +7,10 @@ every yaml file and command-line override is type-checked at composition; `to_sp
 builds the library dataclasses from the composed config, which validate the values.
 
     config section       library dataclass (defaults, reasons, validation)
-    loop:                blindjax.loop.LoopConfig (without `cost`)
-    planner: (group)     blindjax.planning.costs.CostConfig (`name` is its `planner`)
+    loop:                blindjax.loop.LoopConfig, its `search` (blindjax.planning.search.
+                         SearchSettings) flattened in: loop.eps, loop.pop_batch, ...,
+                         loop.plan_timeout_s (timeout_s), loop.plan_max_expansions
+    planner: (group)     the planner's settings, e.g. blindjax.planning.chs.CHSConfig
     backend: (group)     the backend's settings, e.g. blindjax.sim.GeometricConfig
     contact: (group)     the localizer's settings, e.g. blindjax.contact.OracleConfig
     predictor: (group)   the predictor's settings, e.g. blindjax.occupancy.NoPredictorConfig
@@ -37,20 +39,19 @@ from typing import Any, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
-from blindjax.contact import LOCALIZERS
 from blindjax.errors import ConfigError
 from blindjax.loop import LoopConfig
-from blindjax.occupancy import PREDICTORS
-from blindjax.planning.costs import CostConfig
-from blindjax.sim import BACKENDS
+from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
+from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
 
 CONFIG_DIR = Path(__file__).resolve().parent.parent / "conf"
 """Absolute path of the repository's `conf/` tree (for `hydra.main` and the compose API)."""
 
-STAGE_GROUPS = {"backend": BACKENDS, "contact": LOCALIZERS, "predictor": PREDICTORS}
-"""Config groups whose options are registered stages: option `<name>` has schema
-`<group>/<name>_schema`, made from the stage's settings dataclass."""
+STAGE_GROUPS = {"planner": PLANNERS, "backend": BACKENDS, "contact": LOCALIZERS,
+                "predictor": PREDICTORS}
+"""Config groups whose options are registered stages (`blindjax.stages`): option `<name>` has
+schema `<group>/<name>_schema`, made from the stage's settings dataclass."""
 
 
 # --------------------------------------------------------------------------------------------
@@ -92,8 +93,21 @@ def schema_of(cls, schema_name: str, rename: dict[str, str] | None = None,
     return dataclasses.make_dataclass(schema_name, fields)
 
 
-LoopSchema = schema_of(LoopConfig, "LoopSchema", exclude=("cost",))
-PlannerSchema = schema_of(CostConfig, "PlannerSchema", rename={"planner": "name"})
+SEARCH_KEYS = {"timeout_s": "plan_timeout_s", "max_expansions": "plan_max_expansions"}
+"""SearchSettings field -> its `loop.` key, where the two differ."""
+
+
+def _loop_schema() -> type:
+    """`loop:`: LoopConfig's plain fields with its SearchSettings flattened in (one level of
+    keys for the user: loop.eps, loop.plan_timeout_s, ...)."""
+    search = schema_of(SearchSettings, "SearchPart", rename=SEARCH_KEYS)
+    rest = schema_of(LoopConfig, "LoopPart")
+    fields = [(f.name, f.type, field(default=f.default))
+              for cls in (rest, search) for f in dataclasses.fields(cls)]
+    return dataclasses.make_dataclass("LoopSchema", fields)
+
+
+LoopSchema = _loop_schema()
 
 
 def domain_schema_of(cls, schema_name: str) -> type:
@@ -131,15 +145,14 @@ class Config:
 
 def register_configs() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent): the root `base_config`,
-    `domain/domain_schema`, `planner/planner_schema` and `<group>/<option>_schema` for every
-    registered backend, localizer and predictor."""
+    `domain/<domain>_schema` and `<group>/<option>_schema` for every registered planner,
+    backend, localizer and predictor."""
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
     for name in scene_lib.domain_names():
         cls = scene_lib.get_domain(name).config_class
         cs.store(group="domain", name=f"{name}_schema",
                  node=domain_schema_of(cls, f"{name.title()}DomainSchema"))
-    cs.store(group="planner", name="planner_schema", node=PlannerSchema)
     for group, registry in STAGE_GROUPS.items():
         for name in registry.names():
             schema = schema_of(registry.get(name).config, f"{name.title()}Schema", with_name=True)
@@ -167,7 +180,7 @@ class RunSpec:
 
     devices: local devices the scenes of a batch are split across (None = all). domain: the
     scene domain's name, domain_config its settings (e.g. `PipesConfig`). loop: the loop's
-    settings with the planner's cost model in `loop.cost`.
+    settings. planner, backend, contact, predictor: the stages.
     """
 
     seed: int
@@ -178,14 +191,11 @@ class RunSpec:
     domain: str
     domain_config: Any
     loop: LoopConfig
+    planner: StageSpec
     backend: StageSpec
     contact: StageSpec
     predictor: StageSpec
     scene: Any = None  # a real scene's mapping (blindjax.hardware.scene) or None: sampled scenes
-
-    @property
-    def planner(self) -> str:
-        return self.loop.cost.planner
 
 
 def _check(ok: bool, key: str, value: Any, need: str) -> None:
@@ -220,6 +230,15 @@ def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = N
     except ConfigError as e:
         key = {v: k for k, v in keys.items()}.get(e.field, e.field)
         raise ValueError(f"config key {prefix}.{key}={e.value!r}: must be {e.need}") from e
+
+
+def _loop_config(node: DictConfig) -> LoopConfig:
+    """LoopConfig from `loop:`, its search keys gathered into its SearchSettings."""
+    search_keys = {SEARCH_KEYS.get(f, f) for f in SETTINGS_FIELDS}
+    search = _build(SearchSettings, {k: node[k] for k in node.keys() if k in search_keys},
+                    "loop", rename=SEARCH_KEYS)
+    return _build(LoopConfig, {k: node[k] for k in node.keys() if k not in search_keys}, "loop",
+                  search=search)
 
 
 def _domain_config(node: DictConfig):
@@ -267,7 +286,6 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     _check(cfg.devices is None or cfg.devices >= 1, "devices", cfg.devices,
            ">= 1 or null (every local device)")
     domain_config = _domain_config(cfg.domain)
-    cost = _build(CostConfig, cfg.planner, "planner", rename={"planner": "name"})
     backend = _stage("backend", cfg.backend)
     if cfg.robot.host is not None:
         _check(hasattr(backend.config, "host"), "robot.host", cfg.robot.host,
@@ -276,7 +294,8 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     return RunSpec(
         seed=int(cfg.seed), n_scenes=int(cfg.n_scenes), batch_size=int(cfg.batch_size),
         devices=None if cfg.devices is None else int(cfg.devices), output_dir=cfg.output_dir,
-        domain=str(cfg.domain.name), domain_config=domain_config, loop=_build(LoopConfig, cfg.loop, "loop", cost=cost),
+        domain=str(cfg.domain.name), domain_config=domain_config,
+        loop=_loop_config(cfg.loop), planner=_stage("planner", cfg.planner),
         backend=backend, contact=_stage("contact", cfg.contact),
         predictor=_stage("predictor", cfg.predictor),
         scene=None if cfg.scene is None else _plain_mapping(cfg.scene))

@@ -50,7 +50,6 @@ import numpy as np
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax import sim
 from blindjax.contact import link_estimator as le
 from blindjax.contact.cpf import (
     N_LINKS,
@@ -60,6 +59,7 @@ from blindjax.contact.cpf import (
     friction_cone_cost,
     motion_direction,
 )
+from blindjax.sim import MjxBackend
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid
 from experiments.bench import device_name
@@ -149,7 +149,7 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains: list[str], path_l
             for d in domains:
                 grid = scene_lib.get_domain(d).grid()
                 if d not in backends:
-                    backends[d] = sim.make_backend("mjx", grid, robot)
+                    backends[d] = MjxBackend(grid, robot)
                 executor = backends[d]
                 seeds = rng.integers(0, 2 ** 31 - 1, batch).astype(np.uint32)
                 scenes = scene_lib.sample_seeds(d, seeds)

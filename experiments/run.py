@@ -21,9 +21,10 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax import contact, occupancy, sim
+from blindjax.hardware.scene import load_scene, scene_task
 from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
+from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
 from experiments.config import CONFIG_DIR, RunSpec, resume_key, to_spec
 from experiments.store import TrialStore
@@ -60,18 +61,16 @@ class Job:
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
         self.hardware_task = None
         if spec.scene is not None:  # a real scene (backend=rtde / replay): one trial at a time
-            from blindjax.hardware.scene import load_scene, scene_task
-
             self.hardware_task, offset, shape = scene_task(load_scene(spec.scene), self.grid)
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
-        self.executor = sim.make_backend(spec.backend.name, self.grid, self.robot,
-                                         spec.backend.config)
-        localizer = contact.make_localizer(spec.contact.name, self.grid, self.robot,
-                                           spec.contact.config)
-        predictor = occupancy.make_predictor(spec.predictor.name, spec.domain,
-                                             spec.predictor.config)
-        self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, executor=self.executor,
-                         localizer=localizer, predictor=predictor, mesh=self.mesh)
+        stage = lambda registry, s, *args: registry.make(s.name, *args, config=s.config)  # noqa: E731
+        planner = stage(PLANNERS, spec.planner, self.grid, self.robot)
+        self.executor = stage(BACKENDS, spec.backend, self.grid, self.robot)
+        localizer = stage(LOCALIZERS, spec.contact, self.grid, self.robot)
+        predictor = stage(PREDICTORS, spec.predictor, spec.domain)
+        self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, planner=planner,
+                         executor=self.executor, localizer=localizer, predictor=predictor,
+                         mesh=self.mesh)
 
     def _solvable(self, scenes) -> np.ndarray:
         """Does a path exist in G with full knowledge of the obstacles (deterministic budget)?
@@ -142,7 +141,7 @@ class Job:
                 path_length=float(m["path_length"][j]),
                 expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
                 scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain,
-                planner=s.planner, predictor=s.predictor.name, backend=s.backend.name,
+                planner=s.planner.name, predictor=s.predictor.name, backend=s.backend.name,
                 batch_wall_s=wall, n_devices=1 if self.mesh is None else self.mesh.devices.size))
         return rows
 
@@ -154,7 +153,7 @@ def run_job(spec: RunSpec, progress: bool = True):
     todo = [i for i in range(spec.n_scenes) if i not in done]
     if todo:
         job = Job(spec)
-        label = f"{spec.domain}/{spec.planner}+{spec.predictor.name}"
+        label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
         with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
                   unit="scene", disable=not progress) as bar:
             batch_size = 1 if spec.scene is not None else spec.batch_size
@@ -167,7 +166,7 @@ def run_job(spec: RunSpec, progress: bool = True):
         getattr(job.executor, "close", lambda: None)()  # a real arm's connection
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)
-    print(f"{spec.domain} {spec.planner}+{spec.predictor.name}: "
+    print(f"{spec.domain} {spec.planner.name}+{spec.predictor.name}: "
           f"{len(ok)} trials, success {ok.mean():.2f} -> {spec.output_dir}/trials.parquet")
     return table
 

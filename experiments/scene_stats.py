@@ -43,9 +43,11 @@ import numpy as np
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax import contact, sim
+from blindjax.contact import OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, task_of
-from blindjax.planning.costs import CostConfig
+from blindjax.planning.search import SearchSettings
+from blindjax.planning.wunknown import WUnknown
+from blindjax.sim import GeometricBackend
 from blindjax.world import scenes as scene_lib
 from blindjax.world import signed_distance, swept_volume
 from blindjax.world.scenes import common, generate
@@ -119,11 +121,11 @@ def scene_geometry(scenes, i: int, robot) -> dict[str, float]:
 
 def first_plan_loop(scenes, robot, plan_timeout_s: float, capacity: int) -> Loop:
     """A one-iteration Ŵ_unknown loop with the geometric backend and the oracle localizer."""
-    config = LoopConfig(max_iters=1, plan_timeout_s=plan_timeout_s, capacity=capacity,
-                        cost=CostConfig(planner="wunknown"))
-    backend = sim.make_backend("geometric", scenes.grid, robot)
+    config = LoopConfig(max_iters=1, search=SearchSettings(timeout_s=plan_timeout_s,
+                                                          capacity=capacity))
     return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
-                executor=backend, localizer=contact.make_localizer("oracle", scenes.grid, robot))
+                planner=WUnknown(scenes.grid, robot), executor=GeometricBackend(scenes.grid, robot),
+                localizer=OracleLocalizer(scenes.grid, robot))
 
 
 def first_plan(loop: Loop, scenes) -> list[str]:

@@ -105,7 +105,7 @@ CAPTION = (
 )
 PAPER_NOTE = "Values in parentheses are the paper's (200 scenes per domain)."
 
-_PLANNER_LABEL = {"chs": "CHS", "cmax": "CMAX", "wunknown": "Ŵ"}
+_PLANNER_LABEL = {"chs": "CHS", "cmax": "CMAX", "wunknown": "Ŵ", "freespace": "Free space"}
 _PREDICTOR_LABEL = {"cnn": " + CNN", "diffusion": " + Diffusion"}
 
 
@@ -287,11 +287,11 @@ def _count(n: int) -> str:
 
 
 def _plan_budget(meta) -> str:
-    expansions = _get(meta, "loop.plan_max_expansions")
+    expansions = _get(meta, "loop.search.max_expansions", "loop.plan_max_expansions")
     if isinstance(expansions, int):
         return f"{_count(expansions)} expansions per plan call (deterministic)"
     # No expansion budget (null, or a meta from before the option existed): the wall clock.
-    timeout = _get(meta, "loop.plan_timeout_s")
+    timeout = _get(meta, "loop.search.timeout_s", "loop.plan_timeout_s")
     return NOT_RECORDED if timeout is _MISSING else f"wall clock {_text(timeout)} s"
 
 
@@ -317,9 +317,9 @@ def _at(*paths: str, unit: str = ""):
 
 SETTINGS = (
     ("plan budget", _plan_budget),
-    ("pop_batch", _at("loop.pop_batch", "planner.pop_batch")),
-    ("capacity", _at("loop.capacity", "planner.capacity")),
-    ("compact_to", _at("loop.compact_to")),
+    ("pop_batch", _at("loop.search.pop_batch", "loop.pop_batch", "planner.pop_batch")),
+    ("capacity", _at("loop.search.capacity", "loop.capacity", "planner.capacity")),
+    ("compact_to", _at("loop.search.compact_to", "loop.compact_to")),
     ("contact mark", _contact_mark),
     ("first_link", _at("loop.first_link")),
     ("backend", _named("backend.name", "timing", "backend.config.timing")),
@@ -328,9 +328,9 @@ SETTINGS = (
 )
 """(title, meta -> text) of the settings the note lists for every job."""
 CMAX_SETTINGS = (
-    ("CMAX delta", _at("loop.cost.cmax_delta", "planner.cmax_delta")),
-    ("CMAX metric", _at("loop.cost.cmax_metric")),
-    ("CMAX cost", _at("loop.cost.cmax_cost")),
+    ("CMAX delta", _at("planner.config.cmax_delta", "loop.cost.cmax_delta", "planner.cmax_delta")),
+    ("CMAX metric", _at("planner.config.cmax_metric", "loop.cost.cmax_metric")),
+    ("CMAX cost", _at("planner.config.cmax_cost", "loop.cost.cmax_cost")),
 )
 """Settings the note lists for the jobs of CMAX rows only."""
 

@@ -36,9 +36,10 @@ from tqdm import tqdm
 from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy import data as data_lib
 from blindjax.occupancy import metrics as metrics_lib
-from blindjax.occupancy.diffusion import DiffusionConfig, diffusion_loss, sample_estimate
+from blindjax.occupancy.diffusion import sample_estimate
+from blindjax.occupancy.kinds import KINDS, get_kind
 from blindjax.occupancy.learned import DiffusionPredictorConfig
-from blindjax.occupancy.unet import UNetConfig, bce_entropy_loss, cnn_features
+from blindjax.occupancy.unet import cnn_features
 
 RESULTS = ckpt.REPO_ROOT / "results"
 
@@ -68,17 +69,15 @@ def parse(argv: list[str]) -> dict:
         if not sep or key not in run:
             raise SystemExit(f"expected key=value with key in {', '.join(run)}; got {arg!r}")
         run[key] = PARSERS.get(key, str)(value)
-    if run["predictor"] not in ("cnn", "diffusion"):
-        raise SystemExit(f"predictor={run['predictor']!r}: must be cnn or diffusion")
+    if run["predictor"] not in KINDS:
+        raise SystemExit(f"predictor={run['predictor']!r}: must be one of {', '.join(KINDS)}")
     return run
 
 
 def model_config(run: dict):
-    unet = dict(widths=run["widths"], kernels=run["kernels"], n_points=run["n_points"])
-    if run["predictor"] == "cnn":
-        return UNetConfig(in_channels=3, **unet)
-    return DiffusionConfig(unet=UNetConfig(in_channels=4, temb_dim=64, **unet),
-                           cond_dropout=run["cond_dropout"])
+    return get_kind(run["predictor"]).train_config(
+        widths=run["widths"], kernels=run["kernels"], n_points=run["n_points"],
+        cond_dropout=run["cond_dropout"])
 
 
 class Trainer:
@@ -86,17 +85,15 @@ class Trainer:
 
     def __init__(self, run: dict):
         self.run, self.kind = run, run["predictor"]
+        self.learned = learned = get_kind(self.kind)
         self.config = model_config(run)
         self.model = ckpt.build(self.kind, self.config, run["seed"])
         tx = optax.chain(optax.clip_by_global_norm(1.0), optax.adamw(run["lr"]))
         self.opt = nnx.Optimizer(self.model, tx, wrt=nnx.Param)
         ew = run["entropy_weight"]
-        kind = self.kind
 
         def loss_fn(model, x, y, key):
-            if kind == "cnn":
-                return bce_entropy_loss(model(cnn_features(x)), y, ew)
-            return diffusion_loss(model, x, y, key)
+            return learned.loss(model, x, y, key, ew)
 
         @nnx.jit
         def train_step(model, opt, x, y, key):
@@ -158,7 +155,7 @@ class Trainer:
     def estimate(self, model, x: np.ndarray, *, n_samples: int, batch: int) -> np.ndarray:
         """Estimates (n, X, Y, Z) of partial maps x with the known voxels re-imposed."""
         out = []
-        if self.kind == "cnn":
+        if not self.learned.sampled:
             for i in range(0, len(x), batch):
                 out.append(np.asarray(self.cnn_predict(model, jnp.asarray(x[i:i + batch]))))
             est = np.concatenate(out)
@@ -190,11 +187,11 @@ class Trainer:
     # -- epochs ---------------------------------------------------------------------------
     def validate(self, xv, yv) -> dict:
         run = self.run
-        n = min(len(xv), run["eval_scenes"]) if self.kind == "diffusion" else len(xv)
+        n = min(len(xv), run["eval_scenes"]) if self.learned.sampled else len(xv)
         est = self.estimate(self.model, xv[:n], n_samples=run["eval_samples"],
                             batch=run["batch"])
         m = metrics_lib.metrics(est, yv[:n], xv[:n])
-        if self.kind == "cnn":
+        if not self.learned.sampled:
             m["score"] = m["bce"]
         else:  # the denoising loss at fixed t and noise: cheap, and what training lowers
             key = jax.random.key(run["seed"] + 7)
@@ -309,7 +306,7 @@ def main(argv=None) -> int:
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
-    if trainer.kind == "diffusion":
+    if trainer.learned.sampled:
         report["sampler"] = {"n_samples": n_test, "steps": run["steps"],
                              "guidance": run["guidance"]}
         DiffusionPredictorConfig(n_samples=n_test, steps=run["steps"], guidance=run["guidance"])

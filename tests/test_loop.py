@@ -1,17 +1,22 @@
 """The plan–execute loop on hand-built scenes: outcomes, bookkeeping, batching, determinism."""
 
+import functools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import blindjax.robot as R
-from blindjax import contact, sim
+from blindjax import sim
 from blindjax import world as W
-from blindjax.loop import Loop, LoopConfig, Task, partial_map
-from blindjax.planning.costs import CostConfig
+from blindjax.contact import CPFLocalizer, OracleLocalizer
+from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.occupancy.partial_map import contact_marks, partial_map
 from blindjax.planning.lattice import action_delta
+from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
+from blindjax.stages import PLANNERS
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
@@ -63,11 +68,14 @@ def task():
 
 def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None, backend=None, **loop_kw):
     loop_kw = {"plan_timeout_s": 120.0, "contact_mark": "snapped", **loop_kw}
-    cfg = LoopConfig(max_iters=max_iters, eps=3.0, capacity=2 ** 15,
-                     cost=CostConfig(planner=planner), **loop_kw)
-    executor = sim.make_backend("geometric", GRID, ROBOT, backend)
-    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, executor=executor,
-                localizer=contact.make_localizer("oracle", GRID, ROBOT), predictor=predictor,
+    search_kw = {"eps": 3.0, "capacity": 2 ** 15}
+    for key, field in (("plan_timeout_s", "timeout_s"), ("plan_max_expansions", "max_expansions")):
+        if key in loop_kw:
+            search_kw[field] = loop_kw.pop(key)
+    cfg = LoopConfig(max_iters=max_iters, search=SearchSettings(**search_kw), **loop_kw)
+    executor = sim.GeometricBackend(GRID, ROBOT, backend or sim.GeometricConfig())
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, planner=PLANNERS.make(planner, GRID, ROBOT),
+                executor=executor, localizer=OracleLocalizer(GRID, ROBOT), predictor=predictor,
                 mesh=mesh)
 
 
@@ -205,6 +213,19 @@ def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
     assert np.isfinite(np.asarray(cost)).any()
 
 
+def test_freespace_replans_around_the_voxels_its_contacts_marked(task):
+    """The free-space assumption (a planner that is one file plus its registration): scene 1,
+    nothing in the way, in one iteration; scene 0 around its pipe, each contact marking the
+    voxels that then prune (every contact left a mark), replanning until the goal."""
+    m, belief = make_loop("freespace").run(*sub(task, slice(0, 2)), np.array([7, 8]),
+                                           return_belief=True)
+    assert m["success"].all() and m["failure"].tolist() == ["", ""]
+    assert m["num_contacts"][0] >= 1 and m["num_iters"][0] == m["num_contacts"][0] + 1
+    assert m["num_marked"][0] == m["num_contacts"][0]
+    assert np.asarray(belief.contact[0]).any() and not np.asarray(belief.contact[1]).any()
+    assert m["num_iters"][1] == 1 and m["num_contacts"][1] == 0
+
+
 def test_partial_map_free_beats_an_earlier_contact():
     free = jnp.array([True, False, True, False])
     contact = jnp.array([True, True, False, False])
@@ -321,11 +342,12 @@ def test_paper_timing_is_a_constant_per_iteration(task):
 
 
 def test_a_localizer_that_needs_signals_is_refused_with_a_backend_that_records_none():
-    cpf = contact.make_localizer("cpf", GRID, ROBOT)
-    executor = sim.make_backend("geometric", GRID, ROBOT)
+    cpf = CPFLocalizer(GRID, ROBOT)
+    executor = sim.GeometricBackend(GRID, ROBOT)
     with pytest.raises(ValueError, match="contact=cpf needs a backend that records joint "
                                          "signals.*backend=geometric records none"):
-        Loop(GRID, ROBOT, LoopConfig(), OFFSET, SHAPE, executor=executor, localizer=cpf)
+        Loop(GRID, ROBOT, LoopConfig(), OFFSET, SHAPE, planner=PLANNERS.make("chs", GRID, ROBOT),
+             executor=executor, localizer=cpf)
 
 
 def _robot_voxels_brute(grid, spheres, margin):
@@ -351,7 +373,6 @@ def test_contact_marks_survive_the_free_space_around_them():
     voxels q_col newly entered (checked against a per-voxel numpy voxelization) and never in
     known-free space; `point` at radius 0 (the estimate's own voxel, the literal reading and the
     default before issue 23) is erased by free-wins in most."""
-    from blindjax.loop import contact_marks
     from blindjax.world.scenes import get_domain, preset, sample_seeds
 
     draws, rates = 24, {}
@@ -359,7 +380,7 @@ def test_contact_marks_survive_the_free_space_around_them():
         dom = get_domain(domain)
         grid = dom.grid()
         scenes = sample_seeds(domain, np.arange(4, dtype=np.uint32), preset(domain, "v1"))
-        executor = sim.make_backend("geometric", grid, ROBOT)
+        executor = sim.GeometricBackend(grid, ROBOT)
         world = executor.world_of(scenes)
         t = np.linspace(0, 1, 9)[None, :, None]
         q0, q1 = np.asarray(scenes.q_start)[:, None], np.asarray(scenes.q_goal)[:, None]
@@ -368,7 +389,7 @@ def test_contact_marks_survive_the_free_space_around_them():
         ex = executor(path, jnp.full((b,), 9, jnp.int32), world, jax.random.split(jax.random.key(0), b))
         unknown = np.asarray(scenes.unknown_mask())
         occupied = np.asarray(scenes.occupancy)
-        localizer = contact.make_localizer("oracle", grid, ROBOT)
+        localizer = OracleLocalizer(grid, ROBOT)
         counts = {"estimate": 0, "point": 0, "n": 0}
         for i in np.flatnonzero(np.asarray(ex.contact)):
             q_col = np.asarray(ex.q_col[i])
@@ -377,12 +398,13 @@ def test_contact_marks_survive_the_free_space_around_them():
                                           W.swept_margin(grid)) & unknown & ~free
             if not (entered & occupied[i]).any():
                 continue  # the contact is with known structure: nothing to mark
-            one = jax.tree.map(lambda x: jnp.repeat(x[i:i + 1], draws, 0), ex)
+            one = jax.tree.map(lambda x, i=i: jnp.repeat(x[i:i + 1], draws, 0), ex)
             est = localizer(one, None, jax.random.split(jax.random.key(int(i)), draws))
             for rule, radius in (("estimate", 0.03), ("point", 0.0)):
-                marks = np.asarray(jax.vmap(lambda p: contact_marks(
-                    grid, ROBOT, rule, radius, jnp.asarray(q_col), p,
-                    jnp.asarray(unknown & ~free)))(est.point))
+                mark_one = functools.partial(contact_marks, grid, ROBOT, rule, radius,
+                                             jnp.asarray(q_col),
+                                             region=jnp.asarray(unknown & ~free))
+                marks = np.asarray(jax.vmap(lambda p, f=mark_one: f(point=p))(est.point))
                 survived = (marks & unknown & ~free).reshape(draws, -1).any(1)
                 counts[rule] += int(survived.sum())
                 if rule == "estimate":
@@ -390,6 +412,6 @@ def test_contact_marks_survive_the_free_space_around_them():
             counts["n"] += draws
         assert counts["n"] >= 2 * draws, (domain, counts)
         rates[domain] = {r: counts[r] / counts["n"] for r in ("estimate", "point")}
-    for domain, r in rates.items():
+    for r in rates.values():
         assert r["estimate"] >= 0.9, rates
         assert r["point"] <= 0.3, rates

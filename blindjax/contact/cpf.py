@@ -54,9 +54,11 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax import errors
+from blindjax.contact import link_estimator
 from blindjax.contact.estimate import ContactEstimate
 from blindjax.contact.nnls import MAX_RAYS, cone_rays, dot_last, nnls
 from blindjax.errors import config_error
+from blindjax.robot import params
 from blindjax.sim.execution import Execution
 from blindjax.world.grid import VoxelGrid, check_grid
 
@@ -96,7 +98,7 @@ class CPFConfig:
     motion_noise_m: float = 0.04
     motion_noise_final_m: float = 0.005
     tempering_start: float = 0.05
-    residual_std: tuple[float, ...] = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)
+    residual_std: tuple[float, ...] = params.TORQUE_NOISE_NM
     residual_samples: int = 1
     cluster_radius_m: float = 0.025
     estimate: str = "elite"
@@ -397,8 +399,6 @@ class CPFLocalizer:
         self.grid, self.robot, self.config = grid, robot, config
         self.link_estimator = None
         if config.link_estimator:
-            from blindjax.contact import link_estimator
-
             self.link_estimator = link_estimator.load(config.link_estimator_checkpoint or None)
         estimator = self.link_estimator
 

@@ -47,13 +47,14 @@ from flax import nnx, struct
 
 import blindjax.robot as robot_lib
 from blindjax.contact.nnls import cone_rays
-from blindjax.contact.observer import ObserverConfig
 from blindjax.errors import config_error
+from blindjax.robot import params
+from blindjax.robot.observer import ObserverConfig
 
 N_CLASSES = 6  # links 1..6 (the base, link 0, cannot be seen by the joints)
 REPO = Path(__file__).resolve().parents[2]
 SHIPPED = "results/checkpoints/link_estimator"
-SENSOR_STD = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)  # FACTS.md, a public 100 Hz UR10e log
+SENSOR_STD = params.TORQUE_NOISE_NM
 FREE_MOTION_RESIDUAL = (3.2, 3.9, 1.7, 0.6, 0.4, 0.3)  # observer.py, max |r| under model error
 
 

@@ -1,13 +1,16 @@
 """Settings of the hardware backends (`backend=rtde`, `backend=replay`), apart from the
-backends themselves so that `blindjax.sim` can register them without importing ur-rtde (nor
-`blindjax.contact`, which imports `blindjax.sim`: the observer's settings are given as its
-gains and thresholds, empty for `ObserverConfig`'s defaults, and built by `observer_config`)."""
+backends themselves so that they can be registered and configured without importing ur-rtde.
+The momentum observer's gains and thresholds default to `blindjax.robot.observer.ObserverConfig`'s."""
 
 from __future__ import annotations
 
 import dataclasses
 
 from blindjax.errors import config_error
+from blindjax.robot import params
+from blindjax.robot.observer import ObserverConfig
+
+_OBSERVER = ObserverConfig()
 
 TORQUE_SIGNALS = ("actual_current", "actual_current_as_torque", "target_moment")
 MAX_HELD_SAMPLES = 4
@@ -25,7 +28,7 @@ class RTDEConfig:
     the base axis (m); the default floor z = -0.72 m is the bottom of the domains' grid (the
     arm is mounted above the cabinet, as in the paper): set your cell's. check_samples: samples per edge for the workspace check.
     torque_signal: one of TORQUE_SIGNALS (`rtde_backend`'s docstring). observer_gain,
-    observer_threshold: (6,) the momentum observer's K_O and thresholds (empty: ObserverConfig's).
+    observer_threshold: (6,) the momentum observer's K_O and thresholds.
     window: residual samples kept for the filter. watchdog_s: longest gap between samples.
     edge_timeout_s: longest time one edge may take. settle_speed: |q̇| (rad/s) counted as rest.
     goal_tolerance: rad from an edge's end counted as arrived. log_dir: where each trial's
@@ -33,16 +36,16 @@ class RTDEConfig:
     """
 
     host: str = "127.0.0.1"
-    joint_speed: float = 0.3
-    joint_accel: float = 1.0
+    joint_speed: float = params.JOINT_SPEED
+    joint_accel: float = params.JOINT_ACCEL
     max_joint_speed: float = 1.0
     workspace_lo: tuple[float, float, float] = (-1.4, -1.4, -0.72)
     workspace_hi: tuple[float, float, float] = (1.4, 1.4, 1.6)
     max_reach: float = 1.35
     check_samples: int = 8
     torque_signal: str = "actual_current"
-    observer_gain: tuple[float, ...] = ()
-    observer_threshold: tuple[float, ...] = ()
+    observer_gain: tuple[float, ...] = _OBSERVER.gain
+    observer_threshold: tuple[float, ...] = _OBSERVER.threshold
     window: int = 64
     watchdog_s: float = 0.1
     edge_timeout_s: float = 60.0
@@ -73,12 +76,12 @@ class RTDEConfig:
 @dataclasses.dataclass(frozen=True)
 class ReplayConfig:
     """log: a trial's signal-log directory (`RTDEBackend.log_dir`). observer_gain,
-    observer_threshold: the observer re-run on the logged q, q̇, τ (empty: ObserverConfig's
-    defaults). window: residual samples kept."""
+    observer_threshold: the observer re-run on the logged q, q̇, τ. window: residual samples
+    kept."""
 
     log: str = ""
-    observer_gain: tuple[float, ...] = ()
-    observer_threshold: tuple[float, ...] = ()
+    observer_gain: tuple[float, ...] = _OBSERVER.gain
+    observer_threshold: tuple[float, ...] = _OBSERVER.threshold
     window: int = 64
 
     def __post_init__(self):
@@ -89,14 +92,8 @@ class ReplayConfig:
 
 def observer_config(config, dt: float = 0.002):
     """The `ObserverConfig` of an RTDEConfig / ReplayConfig (dt: the controller's 500 Hz)."""
-    from blindjax.contact.observer import ObserverConfig
-
-    settings = {"dt": dt}
-    if config.observer_gain:
-        settings["gain"] = tuple(config.observer_gain)
-    if config.observer_threshold:
-        settings["threshold"] = tuple(config.observer_threshold)
-    return ObserverConfig(**settings)
+    return ObserverConfig(gain=tuple(config.observer_gain),
+                          threshold=tuple(config.observer_threshold), dt=dt)
 
 
 __all__ = ["MAX_HELD_SAMPLES", "RTDEConfig", "ReplayConfig", "TORQUE_SIGNALS", "observer_config"]

@@ -1,5 +1,5 @@
 """A loopback UR e-Series controller emulator: RTDE (30004), dashboard (29999) and the script
-port (30002), with a MuJoCo (C engine) UR10e behind them, for dry runs through `ur-rtde`.
+port (30003), with a MuJoCo (C engine) UR10e behind them, for dry runs through `ur-rtde`.
 
     emu = ControllerEmulator(EmulatorConfig(host="127.0.0.1"), boxes=[...]); emu.start()
     ...  # rtde_receive.RTDEReceiveInterface("127.0.0.1"), rtde_control.RTDEControlInterface(...)
@@ -28,16 +28,19 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import socket
+import sys
 import threading
 import time
 
 import mujoco
 import numpy as np
 
-from blindjax.contact.observer import COULOMB, COULOMB_VELOCITY, VISCOUS, arm_mjmodel
 from blindjax.errors import config_error
 from blindjax.hardware import control_script as cs
 from blindjax.hardware import protocol as rt
+from blindjax.hardware.scene import load_scene
+from blindjax.robot import params, ur10e
+from blindjax.robot.dynamics import COULOMB, COULOMB_VELOCITY, VISCOUS, arm_mjmodel
 
 TORQUE_CONSTANT = np.array([10.0, 10.70, 8.46, 9.00, 9.48, 10.12])  # Nm/A, FACTS.md
 N_REGISTERS = 48
@@ -62,7 +65,7 @@ class EmulatorConfig:
     frequency: float = 500.0
     kp: float = 400.0
     kd: float = 40.0
-    torque_noise: tuple[float, ...] = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)
+    torque_noise: tuple[float, ...] = params.TORQUE_NOISE_NM
     version: tuple[int, int, int, int] = (5, 15, 0, 0)
     q_start: tuple[float, ...] = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
 
@@ -278,8 +281,6 @@ class ControllerEmulator:
     dashboard line; `script`: the last uploaded program text."""
 
     def __init__(self, config: EmulatorConfig = EmulatorConfig(), boxes=(), robot=None):
-        from blindjax.robot import ur10e
-
         self.config = config
         self.sim = _ArmSim(config, list(boxes), robot or ur10e())
         self.state = _State()
@@ -621,10 +622,6 @@ def free_loopback_host(ports=(30004, 29999, 30003), tries: int = 64) -> str:
 def main(argv=None):
     """`python -m blindjax.hardware.emulator [scene=PATH] [host=127.0.0.1]` (key=value, as the
     runner's overrides; --scene/--host also work). Serves until Ctrl-C."""
-    import sys
-
-    from blindjax.hardware.scene import load_scene
-
     argv = sys.argv[1:] if argv is None else argv
     args = [f"--{a}" if "=" in a and not a.startswith("-") else a for a in argv]
     ap = argparse.ArgumentParser(description="loopback UR controller emulator")

@@ -19,10 +19,11 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from blindjax.contact.observer import arm_dynamics, observer_init, observer_step
 from blindjax.hardware.config import MAX_HELD_SAMPLES, ReplayConfig, observer_config
 from blindjax.hardware.signal_log import read_log
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+from blindjax.robot.dynamics import arm_dynamics
+from blindjax.robot.observer import observer_init, observer_step
+from blindjax.sim.execution import Execution, JointSignals, observed_execution
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,8 +126,6 @@ class ReplayBackend:
         return None
 
     def __call__(self, paths, n_vertices, world, keys) -> Execution:
-        from blindjax.world.swept import certified_free
-
         del world, keys
         paths = np.asarray(paths)
         if paths.ndim != 3 or paths.shape[0] != 1:
@@ -150,19 +149,13 @@ class ReplayBackend:
         else:
             last = len(rc.t) - 1
         lo = max(0, last + 1 - self.config.window)
-        f32 = lambda x: jnp.asarray(np.asarray(x), jnp.float32)  # noqa: E731
-        signals = JointSignals(t=f32(rc.t[lo:last + 1] - rc.t[lo]), q=f32(rc.q[lo:last + 1]),
-                               qd=f32(rc.qd[lo:last + 1]), tau=f32(rc.tau[lo:last + 1]),
-                               residual=f32(rc.residual[lo:last + 1])) if len(rc.t) else JointSignals.empty()
+        w = slice(lo, last + 1)
+        signals = JointSignals.of_samples(rc.t[w], rc.q[w], rc.qd[w], rc.tau[w], rc.residual[w])
         q_end = rc.path[rc.failed_edge] if rc.contact else rc.path[-1]
-        free = certified_free(self.grid, self.robot, rc.path, n_done) if len(rc.path) > 1 else \
-            jnp.zeros(self.grid.shape, bool)
-        ex = Execution(
-            reached=jnp.bool_(not rc.contact), contact=jnp.bool_(rc.contact), n_done=jnp.int32(n_done),
-            failed_edge=jnp.int32(rc.failed_edge), q_col=f32(rc.q_col), q_end=f32(q_end),
-            exec_s=jnp.float32(rc.exec_s), path_length=jnp.float32(rc.path_length), free=free,
-            signals=signals, truth=ExecutionTruth(contact_point=jnp.zeros(3, jnp.float32),
-                                                  contact_link=jnp.int32(-1), first_link=jnp.int32(99)))
+        ex = observed_execution(
+            self.grid, self.robot, rc.path, contact=rc.contact, n_done=n_done,
+            failed_edge=rc.failed_edge, q_col=rc.q_col, q_end=q_end, exec_s=rc.exec_s,
+            path_length=rc.path_length, signals=signals)
         return jax.tree.map(lambda x: jnp.asarray(x)[None], ex)
 
 

@@ -34,11 +34,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from blindjax.contact.observer import ObserverConfig, arm_dynamics, observer_init, observer_step
 from blindjax.hardware.config import MAX_HELD_SAMPLES, TORQUE_SIGNALS, RTDEConfig, observer_config
 from blindjax.hardware.signal_log import SignalLog
 from blindjax.robot import link_frames
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+from blindjax.robot.dynamics import arm_dynamics
+from blindjax.robot.observer import ObserverConfig, observer_init, observer_step
+from blindjax.sim.execution import Execution, JointSignals, observed_execution
 
 TORQUE_CONSTANT = np.array([10.0, 10.70, 8.46, 9.00, 9.48, 10.12])  # Nm/A, FACTS.md
 FAULT_REASONS = ("protective_stop", "emergency_stop", "connection_lost", "watchdog", "nan", "timeout")
@@ -326,24 +327,11 @@ class RTDEBackend:
         return state, res
 
     def _record(self, path, contact, n_done, failed, q_col, q_end, exec_s, moved, window):
-        from blindjax.world.swept import certified_free
-
-        f32 = lambda x: jnp.asarray(np.asarray(x), jnp.float32)  # noqa: E731
-        if window:
-            w = [np.stack(col) for col in zip(*window)]
-            signals = JointSignals(t=f32(w[0] - w[0][0]), q=f32(w[1]), qd=f32(w[2]), tau=f32(w[3]),
-                                   residual=f32(w[4]))
-        else:
-            signals = JointSignals.empty()
-        free = certified_free(self.grid, self.robot, path, n_done) if len(path) > 1 else \
-            jnp.zeros(self.grid.shape, bool)
-        return Execution(
-            reached=jnp.bool_(not contact), contact=jnp.bool_(contact), n_done=jnp.int32(n_done),
-            failed_edge=jnp.int32(failed), q_col=f32(q_col), q_end=f32(q_end), exec_s=jnp.float32(exec_s),
-            path_length=jnp.float32(moved), free=free, signals=signals,
-            truth=ExecutionTruth(contact_point=jnp.zeros(3, jnp.float32), contact_link=jnp.int32(-1),
-                                 first_link=jnp.int32(99)))
-
+        cols = [np.stack(col) for col in zip(*window)] if window else [np.zeros((0,))] * 5
+        return observed_execution(
+            self.grid, self.robot, path, contact=contact, n_done=n_done, failed_edge=failed,
+            q_col=q_col, q_end=q_end, exec_s=exec_s, path_length=moved,
+            signals=JointSignals.of_samples(*cols))
 
 __all__ = ["FAULT_REASONS", "HardwareFault", "PathRefused", "RTDEBackend", "RTDEConfig",
            "TORQUE_SIGNALS", "check_path"]

@@ -27,7 +27,11 @@ import numpy as np
 import yaml
 
 from blindjax.hardware.config import RTDEConfig
+from blindjax.hardware.rtde_backend import PathRefused, check_path
+from blindjax.planning.task import Task
+from blindjax.robot import link_spheres, ur10e
 from blindjax.world import primitives as prim
+from blindjax.world.distance import distance_field
 
 SCENE_DIR = pathlib.Path(__file__).resolve().parents[2] / "conf" / "scene"
 
@@ -87,9 +91,6 @@ def _boxes(src, data, key):
 def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareScene:
     """The validated scene (module docstring) of a YAML file, of a name in `conf/scene/`, or of
     an already-parsed mapping (the runner's `scene=<name>`); SceneError otherwise."""
-    from blindjax.hardware.rtde_backend import PathRefused, check_path
-    from blindjax.robot import link_spheres, ur10e
-
     robot = ur10e() if robot is None else robot
     limits = RTDEConfig() if limits is None else limits
     if isinstance(path, dict):
@@ -138,8 +139,6 @@ def scene_task(scene: HardwareScene, grid):
     known boxes rasterized into the known occupancy (an empty partial map otherwise), the
     unknown region as whole voxels, widened to multiples of 8 (the loop's crop). Raises
     SceneError when the region leaves the grid."""
-    from blindjax.loop import Task
-    from blindjax.world.distance import distance_field
 
     origin, size = np.asarray(grid.origin, np.float64), float(grid.voxel_size)
     shape = np.asarray(grid.shape)

@@ -1,6 +1,7 @@
-"""Occupancy prediction: the predictor protocol, the registry, the known-region guarantee.
+"""Occupancy: the partial map and its contact marks, the predictor protocol, the predictors
+(`none`, `cnn`, `diffusion`; registered in `blindjax.stages`), the known-region guarantee.
 
-    predictor = occupancy.make_predictor("none", "pipes")
+    predictor = CNNPredictor("pipes")              # or PREDICTORS.make("cnn", "pipes")
     estimates = predictor(partial_maps, keys)      # (B, X', Y', Z') in [0, 1]
 """
 
@@ -10,6 +11,12 @@ from blindjax.occupancy.learned import (
     DiffusionPredictor,
     DiffusionPredictorConfig,
 )
+from blindjax.occupancy.partial_map import (
+    CONTACT_MARKS,
+    contact_marks,
+    estimate_voxels,
+    partial_map,
+)
 from blindjax.occupancy.predictor import (
     NoPredictor,
     NoPredictorConfig,
@@ -17,24 +24,7 @@ from blindjax.occupancy.predictor import (
     check_prediction,
     reimpose_known,
 )
-from blindjax.registry import Registry
 
-PREDICTORS = Registry("predictor")
-PREDICTORS.register("none", NoPredictor, NoPredictorConfig,
-                    "the partial map itself (CHS, CMAX, Ŵ without prediction)")
-PREDICTORS.register("cnn", CNNPredictor, CNNConfig,
-                    "the paper's 3D U-Net with deformable sampling (shipped checkpoint)")
-PREDICTORS.register("diffusion", DiffusionPredictor, DiffusionPredictorConfig,
-                    "guided DPM-Solver++(2M) with RePaint re-imposition, mean of n_samples")
-
-
-def make_predictor(name: str, domain: str, config=None) -> Predictor:
-    """The registered predictor `name` for scenes of `domain` (config: its settings
-    dataclass; None = the defaults, e.g. the domain's shipped checkpoint)."""
-    entry = PREDICTORS.get(name)
-    return entry.factory(domain, entry.config() if config is None else config)
-
-
-__all__ = ["CNNConfig", "CNNPredictor", "DiffusionPredictor", "DiffusionPredictorConfig",
-           "NoPredictor", "NoPredictorConfig", "PREDICTORS", "Predictor", "check_prediction",
-           "make_predictor", "reimpose_known"]
+__all__ = ["CONTACT_MARKS", "CNNConfig", "CNNPredictor", "DiffusionPredictor", "DiffusionPredictorConfig",
+           "NoPredictor", "NoPredictorConfig", "Predictor", "check_prediction", "contact_marks",
+           "estimate_voxels", "partial_map", "reimpose_known"]

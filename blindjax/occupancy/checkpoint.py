@@ -19,8 +19,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 from flax import nnx
 
-from blindjax.occupancy.diffusion import Denoiser, DiffusionConfig
-from blindjax.occupancy.unet import UNet, UNetConfig
+from blindjax.occupancy.kinds import get_kind
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SHIPPED = REPO_ROOT / "results" / "checkpoints"
@@ -53,15 +52,12 @@ def config_to_json(kind: str, config) -> dict:
 
 
 def config_from_json(kind: str, d: dict):
-    if kind == "cnn":
-        return UNetConfig(**d)
-    return DiffusionConfig(unet=UNetConfig(**d["unet"]), cond_dropout=d["cond_dropout"])
+    return get_kind(kind).from_json(d)
 
 
 def build(kind: str, config, seed: int = 0):
-    """A fresh model of `kind` ("cnn": UNet, "diffusion": Denoiser)."""
-    cls = {"cnn": UNet, "diffusion": Denoiser}[kind]
-    return cls(config, rngs=nnx.Rngs(seed))
+    """A fresh model of `kind` (`occupancy.kinds`)."""
+    return get_kind(kind).build(config, seed)
 
 
 def save_model(path, kind: str, config, model, *, domain: str, shape, metrics=None) -> None:
@@ -102,7 +98,9 @@ def load_model(path, kind: str, domain: str | None = None, shape=None):
     if shape is not None and tuple(meta.get("shape", ())) != tuple(shape):
         raise CheckpointError(f"predictor checkpoint {meta_file} is for grids "
                               f"{tuple(meta.get('shape', ()))}, not {tuple(shape)}")
-    model = build(kind, config)
+    # The parameters' shapes without initializing them (a full init took 84 s on the 2-core
+    # CPU for the shipped U-Net); the restored values then fill the abstract model.
+    model = nnx.eval_shape(lambda: build(kind, config))
     state = nnx.state(model, nnx.Param)
     want = state.to_pure_dict()
     params_dir = path / "params"

@@ -2,7 +2,7 @@
 
 One sample: a random scene, 1–7 random actions executed with the geometric backend and the
 oracle localizer (the loop's own stages), folded into a partial map exactly as the loop folds
-an execution (`blindjax.loop.partial_map`, `contact_marks`), and the target: the occupancy of
+an execution (`blindjax.occupancy.partial_map`), and the target: the occupancy of
 the objects the robot touched, every other voxel free (the paper restricts supervision to the
 interacted objects).
 
@@ -32,9 +32,16 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax import contact, sim
+from blindjax.contact.oracle import OracleLocalizer
 from blindjax.errors import config_error
-from blindjax.loop import CONTACT_MARKS, LoopConfig, contact_marks, partial_map
+from blindjax.occupancy.partial_map import (
+    CONTACT_MARK,
+    CONTACT_MARK_RADIUS_M,
+    check_mark,
+    contact_marks,
+    partial_map,
+)
+from blindjax.sim.geometric import GeometricBackend, GeometricWorld
 from blindjax.world import signed_distance
 from blindjax.world.scenes import ROLE, get_domain, sample_seeds
 from blindjax.world.scenes.common import STRUCTURE
@@ -50,8 +57,8 @@ class DataConfig:
     min_actions, max_actions: actions per sample, uniform (paper: 1–7).
     edges: edges per action (equal joint-space steps). noise_rad: std of the waypoint's
     joint noise. progress_min: the waypoint's witness fraction u ~ U(progress_min, 1).
-    contact_mark, contact_mark_radius_m: how a contact is marked, as the loop's settings of
-    the same names (`blindjax.loop.LoopConfig`; train with the loop's own, default the same).
+    contact_mark, contact_mark_radius_m: how a contact is marked (`occupancy.partial_map`), as
+    the loop's settings of the same names (train with the loop's own; the defaults are one).
     """
 
     min_actions: int = 1
@@ -59,8 +66,8 @@ class DataConfig:
     edges: int = 24
     noise_rad: float = 0.25
     progress_min: float = 0.3
-    contact_mark: str = LoopConfig.contact_mark
-    contact_mark_radius_m: float = LoopConfig.contact_mark_radius_m
+    contact_mark: str = CONTACT_MARK
+    contact_mark_radius_m: float = CONTACT_MARK_RADIUS_M
 
     def __post_init__(self):
         if self.min_actions < 1:
@@ -74,11 +81,7 @@ class DataConfig:
             raise config_error("noise_rad", self.noise_rad, "finite and >= 0")
         if not 0 <= self.progress_min <= 1:
             raise config_error("progress_min", self.progress_min, "in [0, 1]")
-        if self.contact_mark not in CONTACT_MARKS:
-            raise config_error("contact_mark", self.contact_mark,
-                               f"one of {', '.join(CONTACT_MARKS)}")
-        if not (self.contact_mark_radius_m >= 0 and np.isfinite(self.contact_mark_radius_m)):
-            raise config_error("contact_mark_radius_m", self.contact_mark_radius_m, ">= 0")
+        check_mark(self.contact_mark, self.contact_mark_radius_m)
 
 
 def scene_seed(seed: int, split: int, index: np.ndarray) -> np.ndarray:
@@ -120,8 +123,8 @@ class Generator:
         self.robot = robot_lib.ur10e()
         cab = self.dom.cabinet
         self.offset, self.shape = tuple(cab.unknown_offset), tuple(cab.unknown_shape)
-        self.executor = sim.make_backend("geometric", self.grid, self.robot)
-        self.localizer = contact.make_localizer("oracle", self.grid, self.robot)
+        self.executor = GeometricBackend(self.grid, self.robot)
+        self.localizer = OracleLocalizer(self.grid, self.robot)
         self._run = jax.jit(self._run_batch)
 
     def scenes(self, seeds: np.ndarray):
@@ -142,7 +145,7 @@ class Generator:
         return (1.0 - t) * q + t * goal
 
     def _mark(self, contact_map, free, q_col, point, mark, unknown):
-        """One scene's contact voxels with this contact marked (`blindjax.loop`'s rule)."""
+        """One scene's contact voxels with this contact marked (the loop's rule)."""
         cfg = self.config
         marks = contact_marks(self.grid, self.robot, cfg.contact_mark, cfg.contact_mark_radius_m,
                               q_col, point, unknown & ~free)
@@ -154,7 +157,7 @@ class Generator:
         k_count, k_act = jax.vmap(lambda k: tuple(jax.random.split(k)))(keys)
         n_actions = jax.vmap(lambda k: jax.random.randint(
             k, (), cfg.min_actions, cfg.max_actions + 1))(k_count)
-        world = sim.GeometricWorld(true_dist=true_dist)
+        world = GeometricWorld(true_dist=true_dist)
         q = witness[:, 0]
         free = jnp.zeros((b,) + self.grid.shape, bool)
         contact_map = jnp.zeros_like(free)
@@ -202,7 +205,7 @@ class Generator:
 
 def to_input(free, contact_map) -> np.ndarray:
     """The partial map (..., X', Y', Z') float32 in {0, 0.5, 1} from its free / contact bits
-    (free wins, as in `blindjax.loop.partial_map`)."""
+    (free wins, as in `blindjax.occupancy.partial_map`)."""
     x = np.where(contact_map, 1.0, 0.5)
     return np.where(free, 0.0, x).astype(np.float32)
 

@@ -1,33 +1,69 @@
-"""Collision Hypothesis Sets and the store of invalidated edges (shared with CMAX's χ).
+"""CHS: Collision Hypothesis Sets (Saund et al.; the paper's Eq. 5), the paper's main planner.
 
 A contact at q_col whose most proximal link in contact is k adds κ = the voxels of links k..6 at
 q_col (the voxelization rule with the swept margin, so κ holds every voxel that could have
 triggered the detection), restricted to the unknown region, minus known-free. At least one voxel
-of κ is occupied. Every free sweep is subtracted from every κ. A κ larger than the capacity K is
-kept as a uniform random subsample and marked inexact (it then biases costs but never prunes).
+of κ is occupied. Every free sweep is subtracted from every κ (`costs.subtract_free`). A κ
+larger than the capacity K is kept as a uniform random subsample and marked inexact (it then
+biases costs but never prunes).
+
+c_CHS(e) = alpha (1/P(valid | κ) - 1), P = Π_i (1 - |S(e) ∩ κ_i| / |κ_i|); P = 0 prunes, and so
+does the attempted-and-invalidated edge itself. With a (learned) predictor, beta c_W biases the
+cost too; vanilla CHS does not read the map (paper, Results).
 """
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax.planning.costs import CostData, flatten_sets
-from blindjax.world import VoxelGrid, sphere_voxels, swept_margin
+from blindjax.errors import config_error
+from blindjax.planning.costs import (
+    ContactRecord,
+    CostConfig,
+    CostData,
+    EdgeBatch,
+    LatticePlanner,
+    OccupancyUse,
+    add_invalid_edge,
+    attempted,
+    check_nonnegative,
+    flatten_sets,
+)
+from blindjax.world import VoxelGrid, link_voxels, swept_margin
+
+
+@dataclasses.dataclass(frozen=True)
+class CHSConfig(CostConfig):
+    """alpha: CHS weight, c_CHS = alpha (1/P - 1); 10 as UM-ARM-Lab's CHS (alpha >> beta, as in
+      the paper). beta: weight of c_W, only with an informative (learned) predictor.
+    count_samples: the samples (the last `count_samples` of n_samples) on which |S(e) ∩ κ| is
+      counted, and count_near: how many of those sphere samples (the nearest to any κ's box) are
+      tested: both give a lower bound of the full count, so CHS never prunes on it falsely.
+    """
+
+    alpha: float = 10.0
+    beta: float = 1.0
+    count_samples: int = 2
+    count_near: int = 16
+
+    def __post_init__(self):
+        super().__post_init__()
+        check_nonnegative(self, "alpha", "beta")
+        if not 1 <= self.count_samples <= self.n_samples:
+            raise config_error("count_samples", self.count_samples,
+                               f"in [1, n_samples={self.n_samples}]")
+        if self.count_near < 1:
+            raise config_error("count_near", self.count_near, ">= 1")
 
 
 def hypothesis_voxels(grid: VoxelGrid, robot: robot_lib.Robot, q_col, first_link,
                       region) -> jax.Array:
     """bool (X, Y, Z): voxels of links >= first_link at q_col inside `region`."""
-    spheres = robot_lib.link_spheres(robot, q_col)
-    keep = robot.sphere_link >= first_link
-    # Spheres of links before first_link are moved far outside the grid, where nothing stamps.
-    spheres = jnp.where(keep[:, None], spheres, jnp.array([1e3, 1e3, 1e3, 0.0]))
-    max_radius = float(np.max(np.asarray(robot.sphere_radius)))  # robot is closed over: concrete
-    mask = sphere_voxels(grid, spheres, swept_margin(grid), max_radius)
-    return mask & region
+    return link_voxels(grid, robot, q_col, first_link) & region
 
 
 def add_hypothesis(data: CostData, slot, mask, key) -> CostData:
@@ -46,40 +82,91 @@ def add_hypothesis(data: CostData, slot, mask, key) -> CostData:
     )
 
 
-def subtract_free(data: CostData, free) -> CostData:
-    """κ_i <- κ_i minus known-free voxels, for every hypothesis."""
-    i = data.kappa_idx
-    is_free = free[i[..., 0], i[..., 1], i[..., 2]]
-    return data.replace(kappa_valid=data.kappa_valid & ~is_free)
+def chs_validity(counts, sizes, exact):
+    """P(v(e) = 1 | κ) = Π_i (1 - |S(e) ∩ κ_i| / |κ_i|) over (..., H); empty sets are ignored.
 
-
-def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
-    """Record an attempted and invalidated (vertex, action) pair."""
-    return data.replace(
-        invalid_z=data.invalid_z.at[slot].set(z_abs.astype(jnp.int32)),
-        invalid_action=data.invalid_action.at[slot].set(jnp.int32(action)),
-        invalid_valid=data.invalid_valid.at[slot].set(True),
-    )
-
-
-def pack_sets(data: CostData, n_sets: int) -> CostData:
-    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, trim
-    the voxel axis to the largest set and list all sets' voxels in `flat_idx`/`flat_set`, each
-    rounded up to a power of two (few shapes compile). Counts are unchanged: dropped slots are
-    invalid.
+    A subsampled set (exact False) is capped below 1 so that it never proves invalidity alone.
     """
-    valid = data.kappa_valid[..., :n_sets, :]
-    order = jnp.argsort(~valid, axis=-1, stable=True)
-    idx = jnp.take_along_axis(data.kappa_idx[..., :n_sets, :, :], order[..., None], axis=-2)
-    valid = jnp.take_along_axis(valid, order, axis=-1)
-    sizes = jnp.sum(valid, axis=-1)
-    k = _pow2_at_least(int(jnp.max(sizes, initial=0)), valid.shape[-1])
-    p = _pow2_at_least(int(jnp.max(jnp.sum(sizes, axis=-1), initial=0)), n_sets * k)
-    idx, valid = idx[..., :k, :], valid[..., :k]
-    flat_idx, flat_set = flatten_sets(idx, valid, p)
-    return data.replace(kappa_idx=idx, kappa_valid=valid, kappa_exact=data.kappa_exact[..., :n_sets],
-                        flat_idx=flat_idx, flat_set=flat_set)
+    sizes = jnp.asarray(sizes, jnp.float32)
+    frac = jnp.where(sizes > 0, counts / jnp.maximum(sizes, 1.0), 0.0)
+    frac = jnp.where(exact, frac, jnp.minimum(frac, 1.0 - 1.0 / jnp.maximum(sizes + 1.0, 2.0)))
+    return jnp.prod(1.0 - frac, axis=-1)
 
 
-def _pow2_at_least(n: int, cap: int) -> int:
-    return min(1 << max(n - 1, 0).bit_length(), cap)
+def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int,
+                 flat_idx=None, flat_set=None):
+    """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
+
+    spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K);
+    flat_idx, flat_set: the same voxels as one list (`flatten_sets`; made here when None).
+    Each edge keeps the n_near samples closest to any set's bounding box (one selection shared by
+    all sets) and tests them against every listed voxel (the world module's voxelization rule,
+    exactly); a one-hot product sums the hits per set. When more than n_near samples reach some
+    box the result is a lower bound of the count, so P(valid) is never under-estimated to 0.
+    """
+    if flat_idx is None:
+        flat_idx, flat_set = flatten_sets(kappa_idx, kappa_valid)
+    c, r = spheres[..., :3], spheres[..., 3]
+    g = grid.world_to_index(c)
+    reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
+    reach2 = reach * reach
+    big = jnp.int32(1 << 20)
+    lo = jnp.min(jnp.where(kappa_valid[..., None], kappa_idx, big), axis=1)  # (H, 3)
+    hi = jnp.max(jnp.where(kappa_valid[..., None], kappa_idx, -big), axis=1)
+    score = jnp.full(reach.shape, jnp.inf)  # squared gap to the nearest box minus reach^2
+    for h in range(kappa_idx.shape[0]):
+        gap = jnp.maximum(jnp.maximum(lo[h] - g, g - hi[h]), 0)
+        score = jnp.minimum(score, jnp.sum(gap * gap, axis=-1).astype(jnp.float32) - reach2)
+    neg, sel = jax.lax.top_k(-score, min(n_near, spheres.shape[-2]))
+    gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
+    rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
+    # One sample at a time in exact int32 arithmetic: the (M, P) test fuses, where a
+    # (M, P, n, 3) difference array would be built in memory (7x slower on a CPU).
+    inside = jnp.zeros((g.shape[0], flat_idx.shape[0]), bool)
+    for k in range(sel.shape[-1]):
+        d = flat_idx[None] - gs[:, None, k, :]
+        inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
+    inside &= (flat_set >= 0) & grid.contains(flat_idx)
+    member = flat_set[:, None] == jnp.arange(kappa_idx.shape[0])  # (P, H)
+    counts = jnp.dot(inside.astype(jnp.float32), member.astype(jnp.float32),
+                     precision=jax.lax.Precision.HIGHEST)  # sums of 0/1: exact in float32
+    return counts.astype(jnp.int32)
+
+
+class CHS(LatticePlanner):
+    """`planner=chs`."""
+
+    name = "chs"
+    adds_hypotheses = True
+
+    def __init__(self, grid, robot, config: CHSConfig = CHSConfig()):
+        super().__init__(grid, robot, config)
+
+    def occupancy(self, with_predictor: bool) -> OccupancyUse | None:
+        return OccupancyUse(self.config.beta) if with_predictor and self.config.beta > 0 else None
+
+    def edge_terms(self, batch: EdgeBatch, resolution):
+        cfg, data = self.config, batch.data
+        n = batch.spheres.shape[1]
+        tail = batch.spheres[:, n - cfg.count_samples:].reshape(batch.spheres.shape[0], -1, 4)
+        count = kappa_counts(self.grid, tail, swept_margin(self.grid), data.kappa_idx,
+                             data.kappa_valid, cfg.count_near, data.flat_idx, data.flat_set)
+        sizes = jnp.sum(data.kappa_valid, axis=-1)
+        p_valid = chs_validity(count, sizes, data.kappa_exact)
+        penalty = cfg.alpha * (1.0 / jnp.maximum(p_valid, 1e-12) - 1.0)
+        return penalty, attempted(batch) | (p_valid <= 0.0)
+
+    def fold_contact(self, data: CostData, record: ContactRecord) -> CostData:
+        data = jax.lax.cond(
+            record.observed,
+            lambda d: add_invalid_edge(d, record.invalid_slot, record.z_abs, record.action),
+            lambda d: d, data)
+        mask = hypothesis_voxels(self.grid, self.robot, record.q_col, record.first_link,
+                                 record.region)
+        return jax.lax.cond(record.observed,
+                            lambda d: add_hypothesis(d, record.kappa_slot, mask, record.key),
+                            lambda d: d, data)
+
+
+__all__ = ["CHS", "CHSConfig", "add_hypothesis", "chs_validity", "hypothesis_voxels",
+           "kappa_counts"]

@@ -1,10 +1,17 @@
-"""Edge cost models of the paper: CHS, CMAX and the occupancy-map (Ŵ_unknown) penalty.
+"""The planners' shared edge cost: what every planner pays, and the seam each planner fills.
 
-c(e) = c_dist * (1 + alpha * c_CHS + cmax_penalty * c_CMAX + beta * c_W), infinite when e hits
-known occupancy, was attempted and invalidated (CHS, CMAX), has CHS validity 0, or (Ŵ only)
-meets a voxel with estimated occupancy above the threshold. Penalties are per unit of
-joint-space distance so that the lattice resolution does not change their meaning; every cost is
->= c_dist, which keeps the joint-distance heuristic admissible.
+c(e) = c_dist * (1 + p_planner(e) + w * c_W(e)), infinite when e hits known occupancy or its
+planner rules it out. c_dist is the joint-space length; p_planner is the planner's own
+penalty (CHS's hypothesis term, CMAX's discrepancy term); c_W(e) is the largest occupancy level
+exceeded by a voxel of S(e) (max Ŵ over the swept volume, quantized to OCCUPANCY_LEVELS), with
+a weight w and an optional pruning threshold that the planner chooses (`LatticePlanner.occupancy`).
+Penalties are per unit of joint-space distance so that the lattice resolution does not change
+their meaning; every cost is >= c_dist, which keeps the joint-distance heuristic admissible.
+
+A planner is a `LatticePlanner`: its settings (a `CostConfig` subclass), its edge terms, how it
+reads the occupancy estimate, and how it folds an observed contact into the `CostData` it plans
+with. The planners are `chs`, `cmax`, `wunknown` and `freespace` (one module each), registered
+in `blindjax.stages`.
 """
 
 from __future__ import annotations
@@ -14,16 +21,12 @@ import math
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 from flax import struct
 
 import blindjax.robot as robot_lib
 from blindjax.errors import config_error
-from blindjax.world import VoxelGrid, lever_arms, spheres_hit, spheres_hit_fields, swept_margin
+from blindjax.world import VoxelGrid, spheres_hit, spheres_hit_fields, swept_margin
 
-PLANNERS = ("chs", "cmax", "wunknown")
-CMAX_METRICS = ("euclidean", "lever", "cells")
-CMAX_COSTS = ("inverse", "flat")
 # Ŵ levels: c_W(e) is the largest level exceeded by some voxel of S(e) (max occupancy over S(e),
 # quantized), computed with one distance field per level.
 OCCUPANCY_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.8, 0.9)
@@ -31,69 +34,29 @@ OCCUPANCY_LEVELS = (0.1, 0.3, 0.5, 0.7, 0.8, 0.9)
 
 @dataclasses.dataclass(frozen=True)
 class CostConfig:
-    """The cost model of a planner variant (`planner=` in conf/; one home for each default).
+    """The settings every planner's edge cost shares (each planner's settings extend it).
 
-    planner: 'chs' | 'cmax' | 'wunknown'.
-    alpha: CHS weight, c_CHS = alpha (1/P - 1); 10 as UM-ARM-Lab's CHS (alpha >> beta, as in
-      the paper).
-    beta: occupancy-penalty weight of c_W, bounded, so it only biases the search. Vanilla CHS
-      and CMAX do not look at the occupancy estimate (paper, Results): for them beta applies
-      only with an informative (learned) predictor; Ŵ_unknown always uses it
-      (`uses_occupancy`).
-    cmax_delta: CMAX's neighbourhood of a discrepancy, in radians of joint-space distance
-      (`cmax_metric`). The CMAX authors' δ = 3 cells of a tenth of each joint's range is about
-      0.5-0.85 rad on the shoulder and elbow; 3 cells of our fine lattice would be 0.06 rad.
-    cmax_metric: the joint-space distance d: `euclidean` (||Δq||, rad), `lever` (each joint
-      weighted by its lever arm over the largest one: rad at the longest arm), or `cells`
-      (lattice cells, the reference code's unit; cmax_delta is then in cells).
-    cmax_cost: `inverse` (the paper: cmax_penalty · s / d, s the finest lattice step in the
-      metric's unit, so one step away costs cmax_penalty per unit distance) or `flat` (the
-      CMAX code's inflated cost: cmax_penalty anywhere within δ).
-    cmax_penalty: CMAX inflated cost per unit distance (CMAX++ uses 100; 1e6 swamps float32).
-    occupied_threshold: Ŵ prunes edges through voxels above it (paper: 0.8).
-    n_samples: samples per edge for collision tests; count_samples: the samples (a subset: the
-      last `count_samples` of them) on which |S(e) ∩ κ| is counted, and count_near: how many of
-      those sphere samples (the nearest to any κ's box) are tested — both give a lower bound of
-      the full count, so CHS never prunes on it falsely.
+    n_samples: samples per edge for its collision tests against the known occupancy and Ŵ.
     """
 
-    planner: str = "chs"
-    alpha: float = 10.0
-    beta: float = 1.0
-    cmax_delta: float = 0.3
-    cmax_metric: str = "euclidean"
-    cmax_cost: str = "inverse"
-    cmax_penalty: float = 100.0
-    occupied_threshold: float = 0.8
     n_samples: int = 4
-    count_samples: int = 2
-    count_near: int = 16
 
     def __post_init__(self):
-        if self.planner not in PLANNERS:
-            raise config_error("planner", self.planner, f"one of {', '.join(PLANNERS)}")
-        for name in ("alpha", "beta", "cmax_delta", "cmax_penalty"):
-            value = getattr(self, name)
-            if not (value >= 0 and math.isfinite(value)):
-                raise config_error(name, value, "finite and >= 0")
-        if self.cmax_metric not in CMAX_METRICS:
-            raise config_error("cmax_metric", self.cmax_metric, f"one of {', '.join(CMAX_METRICS)}")
-        if self.cmax_cost not in CMAX_COSTS:
-            raise config_error("cmax_cost", self.cmax_cost, f"one of {', '.join(CMAX_COSTS)}")
-        if self.occupied_threshold not in OCCUPANCY_LEVELS:
-            raise config_error("occupied_threshold", self.occupied_threshold,
-                               f"one of the occupancy levels {OCCUPANCY_LEVELS}")
         if self.n_samples < 1:
             raise config_error("n_samples", self.n_samples, ">= 1")
-        if not 1 <= self.count_samples <= self.n_samples:
-            raise config_error("count_samples", self.count_samples,
-                               f"in [1, n_samples={self.n_samples}]")
-        if self.count_near < 1:
-            raise config_error("count_near", self.count_near, ">= 1")
 
-    def uses_occupancy(self, with_predictor: bool) -> bool:
-        """Does the edge cost read the occupancy estimate (c_W, and Ŵ's pruning)?"""
-        return self.planner == "wunknown" or (with_predictor and self.beta > 0)
+
+def check_nonnegative(config, *names: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        if not (value >= 0 and math.isfinite(value)):
+            raise config_error(name, value, "finite and >= 0")
+
+
+def check_level(config, name: str) -> None:
+    if getattr(config, name) not in OCCUPANCY_LEVELS:
+        raise config_error(name, getattr(config, name),
+                           f"one of the occupancy levels {OCCUPANCY_LEVELS}")
 
 
 @struct.dataclass(frozen=True)
@@ -126,6 +89,146 @@ class CostData:
     flat_set: jax.Array | None = None
 
 
+@struct.dataclass(frozen=True)
+class EdgeBatch:
+    """M edges being costed, as a planner's `edge_terms` sees them.
+
+    data: the scene's CostData. q_from, q_to (M, D). z_abs (M, D) int32 absolute lattice vertex
+    of each edge's start; action (M,) int32. spheres (M, T, S, 4): the robot's spheres at the
+    edge's T = n_samples samples (t = 1/T .. 1). c_dist (M,) joint-space length.
+    """
+
+    data: CostData
+    q_from: jax.Array
+    q_to: jax.Array
+    z_abs: jax.Array
+    action: jax.Array
+    spheres: jax.Array
+    c_dist: jax.Array
+
+
+@struct.dataclass(frozen=True)
+class ContactRecord:
+    """One scene's execution as a planner folds it in (`LatticePlanner.fold_contact`).
+
+    observed: bool, a contact stopped this execution (of an active scene). z_abs (D,) int32:
+    the stopped edge's start (absolute lattice vertex); action: int32 its action. q_col (D,):
+    where the contact was detected. first_link: int32 the most proximal link believed in
+    contact. region (X, Y, Z) bool: where an obstacle can be (unknown and not known free).
+    kappa_slot, invalid_slot: int32 the next hypothesis and invalid-edge slots. key: PRNG key.
+    """
+
+    observed: jax.Array
+    z_abs: jax.Array
+    action: jax.Array
+    q_col: jax.Array
+    first_link: jax.Array
+    region: jax.Array
+    kappa_slot: jax.Array
+    invalid_slot: jax.Array
+    key: jax.Array
+
+
+@dataclasses.dataclass(frozen=True)
+class OccupancyUse:
+    """How a planner reads Ŵ: weight of c_W, and the level above which a voxel prunes an edge
+    (None: never prunes)."""
+
+    weight: float
+    prune_above: float | None = None
+
+
+class LatticePlanner:
+    """A planner of the lattice Weighted A*: built from (grid, robot, config) like every stage.
+
+    Subclasses set `name`, take their settings dataclass, and override what differs:
+    `edge_terms` (their penalty and infeasibility), `occupancy` (how Ŵ enters the cost),
+    `fold_contact` (what an observed contact adds to CostData) and `adds_hypotheses` (whether
+    fold_contact fills a hypothesis slot: the loop counts them).
+    """
+
+    name = ""
+    adds_hypotheses = False
+
+    def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig):
+        self.grid, self.robot, self.config = grid, robot, config
+
+    def occupancy(self, with_predictor: bool) -> OccupancyUse | None:
+        """How the edge cost reads Ŵ (None: not at all). with_predictor: an informative
+        (learned) predictor supplies it."""
+        return None
+
+    def uses_occupancy(self, with_predictor: bool) -> bool:
+        """Does the edge cost read the occupancy estimate (c_W, or pruning on it)?"""
+        return self.occupancy(with_predictor) is not None
+
+    def edge_terms(self, batch: EdgeBatch, resolution) -> tuple[jax.Array, jax.Array]:
+        """(penalty (M,), infeasible (M,) bool) of this planner's own model."""
+        return jnp.zeros_like(batch.c_dist), jnp.zeros(batch.c_dist.shape, bool)
+
+    def check_resolution(self, resolution) -> None:
+        """Raise ValueError if the edge cost cannot be built without `resolution` (None)."""
+
+    def fold_contact(self, data: CostData, record: ContactRecord) -> CostData:
+        """CostData after one scene's execution (pure; the loop vmaps it)."""
+        return data
+
+    def make_edge_cost(self, with_predictor: bool = False, resolution=None):
+        """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`.
+
+        with_predictor: an informative predictor supplies the occupancy estimate
+        (`occupancy`). resolution: (D,) the lattice's steps (rad), for planners that measure
+        joint-space distances in radians (CMAX).
+        """
+        self.check_resolution(resolution)
+        grid, robot = self.grid, self.robot
+        n = self.config.n_samples
+        t = jnp.arange(1, n + 1, dtype=jnp.float32) / n
+        margin = swept_margin(grid)
+        use = self.occupancy(with_predictor)
+        levels = jnp.asarray(OCCUPANCY_LEVELS, jnp.float32)
+        prune = None if use is None or use.prune_above is None else OCCUPANCY_LEVELS.index(
+            use.prune_above)
+
+        def edge_cost(data: CostData, q_from, q_to, z_from, action):
+            c_dist = jnp.linalg.norm(q_to - q_from, axis=-1)
+            q = (1.0 - t[:, None]) * q_from[:, None, :] + t[:, None] * q_to[:, None, :]
+            spheres = robot_lib.link_spheres(robot, q)  # (M, T, S, 4)
+            flat = spheres.reshape(spheres.shape[0], -1, 4)
+            infeasible = jnp.any(spheres_hit(grid, data.known_dist, flat, margin), axis=-1)
+            batch = EdgeBatch(data=data, q_from=q_from, q_to=q_to, z_abs=z_from + data.z_offset,
+                              action=action, spheres=spheres, c_dist=c_dist)
+            penalty, ruled_out = self.edge_terms(batch, resolution)
+            infeasible |= ruled_out
+            if use is not None:
+                hits = jnp.any(spheres_hit_fields(grid, data.level_dist, flat, margin), axis=-2)
+                c_w = jnp.max(jnp.where(hits, levels, 0.0), axis=-1)
+                penalty += use.weight * c_w
+                if prune is not None:
+                    infeasible |= hits[:, prune]
+            cost = c_dist * (1.0 + penalty)
+            return jnp.where(infeasible, jnp.inf, cost)
+
+        return edge_cost
+
+
+def attempted(batch: EdgeBatch) -> jax.Array:
+    """(M,) bool: the edge is an attempted and invalidated (vertex, action) pair."""
+    data = batch.data
+    same = (jnp.all(batch.z_abs[:, None, :] == data.invalid_z[None], axis=-1)
+            & (batch.action[:, None] == data.invalid_action[None]) & data.invalid_valid[None])
+    return jnp.any(same, axis=-1)
+
+
+def add_invalid_edge(data: CostData, slot, z_abs, action) -> CostData:
+    """Record an attempted and invalidated (vertex, action) pair."""
+    return data.replace(
+        invalid_z=data.invalid_z.at[slot].set(z_abs.astype(jnp.int32)),
+        invalid_action=data.invalid_action.at[slot].set(jnp.int32(action)),
+        invalid_valid=data.invalid_valid.at[slot].set(True),
+    )
+
+
 def flatten_sets(kappa_idx, kappa_valid, size: int | None = None):
     """(..., H, K, 3), (..., H, K) -> flat_idx (..., P, 3), flat_set (..., P): the valid voxels
     first (in set order), each with its set's index, -1 for the empty slots; P = size or H*K."""
@@ -139,139 +242,34 @@ def flatten_sets(kappa_idx, kappa_valid, size: int | None = None):
                           jnp.take_along_axis(sets, order, -1), -1)
 
 
-def chs_validity(counts, sizes, exact):
-    """P(v(e) = 1 | κ) = Π_i (1 - |S(e) ∩ κ_i| / |κ_i|) over (..., H); empty sets are ignored.
+def subtract_free(data: CostData, free) -> CostData:
+    """κ_i <- κ_i minus known-free voxels, for every hypothesis."""
+    i = data.kappa_idx
+    is_free = free[i[..., 0], i[..., 1], i[..., 2]]
+    return data.replace(kappa_valid=data.kappa_valid & ~is_free)
 
-    A subsampled set (exact False) is capped below 1 so that it never proves invalidity alone.
+
+def pack_sets(data: CostData, n_sets: int) -> CostData:
+    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, trim
+    the voxel axis to the largest set and list all sets' voxels in `flat_idx`/`flat_set`, each
+    rounded up to a power of two (few shapes compile). Counts are unchanged: dropped slots are
+    invalid.
     """
-    sizes = jnp.asarray(sizes, jnp.float32)
-    frac = jnp.where(sizes > 0, counts / jnp.maximum(sizes, 1.0), 0.0)
-    frac = jnp.where(exact, frac, jnp.minimum(frac, 1.0 - 1.0 / jnp.maximum(sizes + 1.0, 2.0)))
-    return jnp.prod(1.0 - frac, axis=-1)
+    valid = data.kappa_valid[..., :n_sets, :]
+    order = jnp.argsort(~valid, axis=-1, stable=True)
+    idx = jnp.take_along_axis(data.kappa_idx[..., :n_sets, :, :], order[..., None], axis=-2)
+    valid = jnp.take_along_axis(valid, order, axis=-1)
+    sizes = jnp.sum(valid, axis=-1)
+    k = _pow2_at_least(int(jnp.max(sizes, initial=0)), valid.shape[-1])
+    p = _pow2_at_least(int(jnp.max(jnp.sum(sizes, axis=-1), initial=0)), n_sets * k)
+    idx, valid = idx[..., :k, :], valid[..., :k]
+    flat_idx, flat_set = flatten_sets(idx, valid, p)
+    return data.replace(kappa_idx=idx, kappa_valid=valid, kappa_exact=data.kappa_exact[..., :n_sets],
+                        flat_idx=flat_idx, flat_set=flat_set)
 
 
-def cmax_penalty(z_from, action, invalid_z, invalid_action, invalid_valid, delta, scale=None,
-                 flat: bool = False):
-    """max over same-action discrepancies within delta of 1/d (inf at d = 0), or 1 (flat);
-    (M,). d = ||(z_from - z_invalid) * scale|| (scale (D,): the metric's unit per lattice cell;
-    None = cells); the inverse penalty is normalized to min(scale) / d."""
-    dz = (z_from[:, None, :] - invalid_z[None]).astype(jnp.float32)
-    unit = 1.0
-    if scale is not None:
-        scale = jnp.asarray(scale, jnp.float32)
-        dz, unit = dz * scale, jnp.min(scale)
-    d = jnp.linalg.norm(dz, axis=-1)
-    near = invalid_valid[None] & (invalid_action[None] == action[:, None]) & (d < delta)
-    inv_d = jnp.where(d > 0, unit / jnp.maximum(d, 1e-9), jnp.inf)
-    if flat:
-        inv_d = jnp.where(d > 0, 1.0, jnp.inf)
-    return jnp.max(jnp.where(near, inv_d, 0.0), axis=-1, initial=0.0)
-
-
-def cmax_scale(robot: robot_lib.Robot, resolution, metric: str):
-    """(D,) the CMAX metric's unit per lattice cell of each joint (None for `cells`)."""
-    if metric == "cells":
-        return None
-    res = np.asarray(resolution, np.float64)
-    if metric == "lever":
-        arm = lever_arms(robot).max(axis=1)
-        res = res * arm / arm.max()
-    return res
-
-
-def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int,
-                 flat_idx=None, flat_set=None):
-    """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
-
-    spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K);
-    flat_idx, flat_set: the same voxels as one list (`flatten_sets`; made here when None).
-    Each edge keeps the n_near samples closest to any set's bounding box (one selection shared by
-    all sets) and tests them against every listed voxel (the world module's voxelization rule,
-    exactly); a one-hot product sums the hits per set. When more than n_near samples reach some
-    box the result is a lower bound of the count, so P(valid) is never under-estimated to 0.
-    """
-    if flat_idx is None:
-        flat_idx, flat_set = flatten_sets(kappa_idx, kappa_valid)
-    c, r = spheres[..., :3], spheres[..., 3]
-    g = grid.world_to_index(c)
-    reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
-    reach2 = reach * reach
-    big = jnp.int32(1 << 20)
-    lo = jnp.min(jnp.where(kappa_valid[..., None], kappa_idx, big), axis=1)  # (H, 3)
-    hi = jnp.max(jnp.where(kappa_valid[..., None], kappa_idx, -big), axis=1)
-    score = jnp.full(reach.shape, jnp.inf)  # squared gap to the nearest box minus reach^2
-    for h in range(kappa_idx.shape[0]):
-        gap = jnp.maximum(jnp.maximum(lo[h] - g, g - hi[h]), 0)
-        score = jnp.minimum(score, jnp.sum(gap * gap, axis=-1).astype(jnp.float32) - reach2)
-    neg, sel = jax.lax.top_k(-score, min(n_near, spheres.shape[-2]))
-    gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
-    rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
-    # One sample at a time in exact int32 arithmetic: the (M, P) test fuses, where a
-    # (M, P, n, 3) difference array would be built in memory (7x slower on a CPU).
-    inside = jnp.zeros((g.shape[0], flat_idx.shape[0]), bool)
-    for k in range(sel.shape[-1]):
-        d = flat_idx[None] - gs[:, None, k, :]
-        inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
-    inside &= (flat_set >= 0) & grid.contains(flat_idx)
-    member = flat_set[:, None] == jnp.arange(kappa_idx.shape[0])  # (P, H)
-    counts = jnp.dot(inside.astype(jnp.float32), member.astype(jnp.float32),
-                     precision=jax.lax.Precision.HIGHEST)  # sums of 0/1: exact in float32
-    return counts.astype(jnp.int32)
-
-
-def make_edge_cost(grid: VoxelGrid, robot: robot_lib.Robot, config: CostConfig,
-                   with_predictor: bool = False, resolution=None):
-    """`edge_cost(data, q_from (M,D), q_to (M,D), z_from (M,D), action (M,)) -> (M,)`.
-
-    with_predictor: an informative predictor supplies the occupancy estimate, so beta applies
-    to CHS and CMAX too (`CostConfig.uses_occupancy`). resolution: (D,) the lattice's steps
-    (rad), which CMAX's metric needs unless it counts cells.
-    """
-    if config.planner == "cmax" and config.cmax_metric != "cells" and resolution is None:
-        raise ValueError(f"CMAX with cmax_metric={config.cmax_metric!r} needs the lattice "
-                         "resolution: make_edge_cost(..., resolution=...)")
-    scale = cmax_scale(robot, resolution, config.cmax_metric) if config.planner == "cmax" else None
-    n, n_count = config.n_samples, config.count_samples
-    t = jnp.arange(1, n + 1, dtype=jnp.float32) / n
-    margin = swept_margin(grid)
-    prune_level = OCCUPANCY_LEVELS.index(config.occupied_threshold)
-    levels = jnp.asarray(OCCUPANCY_LEVELS, jnp.float32)
-
-    def edge_cost(data: CostData, q_from, q_to, z_from, action):
-        c_dist = jnp.linalg.norm(q_to - q_from, axis=-1)
-        q = (1.0 - t[:, None]) * q_from[:, None, :] + t[:, None] * q_to[:, None, :]
-        spheres = robot_lib.link_spheres(robot, q)  # (M, T, S, 4)
-        flat = spheres.reshape(spheres.shape[0], -1, 4)
-        infeasible = jnp.any(spheres_hit(grid, data.known_dist, flat, margin), axis=-1)
-        penalty = jnp.zeros_like(c_dist)
-        z_abs = z_from + data.z_offset
-        if config.planner in ("chs", "cmax"):
-            same = (jnp.all(z_abs[:, None, :] == data.invalid_z[None], axis=-1)
-                    & (action[:, None] == data.invalid_action[None]) & data.invalid_valid[None])
-            infeasible |= jnp.any(same, axis=-1)
-        if config.planner == "chs":
-            tail = spheres[:, n - n_count:].reshape(spheres.shape[0], -1, 4)
-            count = kappa_counts(grid, tail, margin, data.kappa_idx, data.kappa_valid,
-                                 config.count_near, data.flat_idx, data.flat_set)
-            sizes = jnp.sum(data.kappa_valid, axis=-1)
-            p_valid = chs_validity(count, sizes, data.kappa_exact)
-            infeasible |= p_valid <= 0.0
-            penalty += config.alpha * (1.0 / jnp.maximum(p_valid, 1e-12) - 1.0)
-        if config.planner == "cmax":
-            pen = cmax_penalty(z_abs, action, data.invalid_z, data.invalid_action,
-                               data.invalid_valid, config.cmax_delta, scale,
-                               config.cmax_cost == "flat")
-            penalty += config.cmax_penalty * jnp.where(jnp.isinf(pen), 0.0, pen)
-        if config.uses_occupancy(with_predictor):
-            hits = jnp.any(spheres_hit_fields(grid, data.level_dist, flat, margin), axis=-2)
-            c_w = jnp.max(jnp.where(hits, levels, 0.0), axis=-1)
-            penalty += config.beta * c_w
-            if config.planner == "wunknown":
-                infeasible |= hits[:, prune_level]
-        cost = c_dist * (1.0 + penalty)
-        return jnp.where(infeasible, jnp.inf, cost)
-
-    return edge_cost
+def _pow2_at_least(n: int, cap: int) -> int:
+    return min(1 << max(n - 1, 0).bit_length(), cap)
 
 
 def make_heuristic(resolution):
@@ -311,8 +309,8 @@ def level_distance_fields(grid: VoxelGrid, occupancy_estimate, distance_fn) -> j
 
 
 __all__ = [
-    "PLANNERS", "OCCUPANCY_LEVELS", "CMAX_METRICS", "CMAX_COSTS", "CostConfig", "CostData",
-    "chs_validity", "cmax_penalty", "cmax_scale",
-    "kappa_counts", "flatten_sets",
-    "make_edge_cost", "make_heuristic", "empty_cost_data", "level_distance_fields",
+    "OCCUPANCY_LEVELS", "ContactRecord", "CostConfig", "CostData", "EdgeBatch", "LatticePlanner",
+    "OccupancyUse", "add_invalid_edge", "attempted", "check_level", "check_nonnegative",
+    "empty_cost_data", "flatten_sets", "level_distance_fields", "make_heuristic", "pack_sets",
+    "subtract_free",
 ]

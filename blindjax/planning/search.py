@@ -47,6 +47,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from blindjax import errors
+from blindjax.errors import config_error
 from blindjax.planning import hashtable
 from blindjax.planning import lattice as lat
 from blindjax.planning.lattice import Lattice
@@ -59,6 +61,70 @@ _NO_ROW = np.int32(np.iinfo(np.int32).max)
 
 EdgeCostFn = Callable[[Any, jax.Array, jax.Array, jax.Array, jax.Array], jax.Array]
 HeuristicFn = Callable[[Any, jax.Array, jax.Array], jax.Array]
+NO_BUDGET = 2 ** 31 - 1
+
+
+@dataclasses.dataclass(frozen=True)
+class SearchSettings:
+    """The settings of a plan call, the one home of their defaults (`LoopConfig.search`; in
+    conf/ the `loop.` keys of the same names, `timeout_s` and `max_expansions` being
+    `loop.plan_timeout_s` and `loop.plan_max_expansions`).
+
+    eps: WA* heuristic weight (>= 1; the paper does not give it; 2 trades cost for speed).
+    pop_batch: nodes popped and expanded per search step and scene (256+ on a GPU).
+    capacity: node-table slots per scene, a power of two; a full table ends the search
+      (CAPACITY). A batched pop adds up to pop_batch * 2D nodes per step and advances about
+      one edge: 2^16 suits pop_batch 64, pop_batch 256 needs 2^19.
+    path_max: longest path (vertices) a plan returns.
+    timeout_s: wall-clock limit of one plan call (paper: 5 s).
+    max_expansions: a deterministic budget of expanded nodes per plan call and scene (BUDGET
+      when spent); None = the wall clock alone.
+    compact_to: once at most this many scenes of a batched plan still run they continue in a
+      batch of this size (`plan`); 0 = off.
+    """
+
+    eps: float = 2.0
+    pop_batch: int = 64
+    capacity: int = 2 ** 16
+    path_max: int = 512
+    timeout_s: float = 5.0
+    max_expansions: int | None = None
+    compact_to: int = 8
+
+    def __post_init__(self):
+        if not (self.eps >= 1 and math.isfinite(self.eps)):
+            raise config_error("eps", self.eps, "finite and >= 1 (the WA* weight)")
+        if isinstance(self.pop_batch, bool) or self.pop_batch < 1:
+            raise config_error("pop_batch", self.pop_batch, ">= 1")
+        if self.capacity < 1 or self.capacity & (self.capacity - 1):
+            raise config_error("capacity", self.capacity, "a power of two")
+        if self.capacity < self.pop_batch:
+            raise config_error("capacity", self.capacity, f">= pop_batch ({self.pop_batch})")
+        if self.path_max < 2:
+            raise config_error("path_max", self.path_max, ">= 2")
+        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
+            raise config_error("timeout_s", self.timeout_s, "finite and > 0")
+        if self.max_expansions is not None and not 1 <= self.max_expansions < NO_BUDGET:
+            raise config_error("max_expansions", self.max_expansions,
+                               "a positive int below 2^31 - 1, or null (no budget)")
+        if isinstance(self.compact_to, bool) or self.compact_to < 0:
+            raise config_error("compact_to", self.compact_to, ">= 0 (0 = off)")
+
+
+SETTINGS_FIELDS = tuple(f.name for f in dataclasses.fields(SearchSettings))
+
+
+def _settings(settings: SearchSettings | None, eps, overrides: dict):
+    """(settings with the overrides of its fields applied, the other overrides: SearchConfig
+    fields), eps None meaning the settings'."""
+    mine = {k: overrides.pop(k) for k in list(overrides) if k in SETTINGS_FIELDS}
+    if isinstance(eps, (int, float, np.integer, np.floating)):  # traced or (B,): checked later
+        mine["eps"] = float(eps)
+    try:
+        settings = dataclasses.replace(settings or SearchSettings(), **mine)
+    except errors.ConfigError as e:
+        raise ValueError(f"{e.field} must be {e.need}, got {e.value!r}") from e
+    return settings, settings.eps if eps is None else eps, overrides
 
 
 @dataclasses.dataclass(frozen=True)
@@ -80,9 +146,9 @@ class SearchConfig:
     """
 
     edge_cost_fn: EdgeCostFn
-    heuristic_fn: HeuristicFn | None = None
-    pop_batch: int = 64
-    capacity: int = 2 ** 17
+    heuristic_fn: HeuristicFn | None
+    pop_batch: int
+    capacity: int
     table_factor: int = 2
     block_size: int = 0
     window: int = 8
@@ -223,7 +289,6 @@ def _heuristic(config: SearchConfig, lattice: Lattice, cost_data, z_goal, z):
     return h_dist, jnp.maximum(h_dist, extra)
 
 
-NO_BUDGET = 2 ** 31 - 1
 
 
 def init(config: SearchConfig, lattice: Lattice, cost_data, z_goal, eps=1.0,
@@ -521,21 +586,25 @@ def result(state: SearchState, path_max: int = 1024) -> PlanResult:
 _result_jit = jax.jit(result, static_argnums=1)
 
 
-def weighted_astar(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
-                   heuristic_fn: HeuristicFn | None = None, *, pop_batch: int = 64,
-                   capacity: int = 2 ** 17, max_steps: int = 100_000, path_max: int = 1024,
-                   **config_kw) -> PlanResult:
+def weighted_astar(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=None,
+                   heuristic_fn: HeuristicFn | None = None, *,
+                   settings: SearchSettings | None = None, max_steps: int = 100_000,
+                   **overrides) -> PlanResult:
     """The whole search of one scene as one pure function (jittable, vmappable over scenes).
 
     Runs until the scene is done or max_steps (then TIMEOUT); no wall clock (use `plan`).
-    config_kw: the other SearchConfig fields. Concrete z_goal is checked against the lattice
+    settings: `SearchSettings` (pop_batch, capacity, path_max; eps unless given); overrides:
+    any of its fields, or of SearchConfig's. Concrete z_goal is checked against the lattice
     (ValueError naming the value); traced inputs are not checked.
     """
+    settings, eps, config_kw = _settings(settings, eps, overrides)
     if all(_is_concrete(x) for x in (z_goal, lattice.z_min, lattice.z_max)):
         lat.check_vertex(lattice, z_goal)
-    config = SearchConfig(edge_cost_fn, heuristic_fn, pop_batch, capacity, **config_kw)
+    config = SearchConfig(edge_cost_fn, heuristic_fn, settings.pop_batch, settings.capacity,
+                          **config_kw)
     return _solve(config, lattice, cost_data, jnp.asarray(z_goal, jnp.int32),
-                  jnp.asarray(eps, jnp.float32), jnp.asarray(max_steps, jnp.int32), path_max)
+                  jnp.asarray(eps, jnp.float32), jnp.asarray(max_steps, jnp.int32),
+                  settings.path_max)
 
 
 def _is_concrete(x) -> bool:
@@ -557,18 +626,19 @@ _init_batched = jax.jit(jax.vmap(init, in_axes=(None, 0, 0, 0, 0, None, None)),
                        static_argnums=0)
 
 
-def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
-         heuristic_fn: HeuristicFn | None = None, *, pop_batch: int = 64,
-         capacity: int = 2 ** 17, max_steps: int = 1_000_000, timeout_s: float = 5.0,
-         path_max: int = 1024, chunk_s: float = 0.05, compact_to: int = 8,
-         max_expansions: int | None = None, **config_kw) -> PlanResult:
+def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=None,
+         heuristic_fn: HeuristicFn | None = None, *, settings: SearchSettings | None = None,
+         max_steps: int = 1_000_000, chunk_s: float = 0.05, **overrides) -> PlanResult:
     """Host-side planner: jitted chunks of steps until every scene is done or timeout_s.
 
     lattice, cost_data and z_goal describe one scene ((D,) lattice fields, (D,) z_goal) or B
-    scenes (a leading axis B on every leaf); eps is a float or (B,). Compilation (on the first
-    call with a config and shapes) happens before the clock starts and is not counted. Chunks
-    are sized to last about chunk_s. Returns a PlanResult (batched like the input) whose wall_s
-    is each scene's time to finish; scenes unfinished at timeout_s get TIMEOUT.
+    scenes (a leading axis B on every leaf); eps is a float or (B,) (None: the settings').
+    settings: `SearchSettings` (default: its defaults); overrides: any of its fields (e.g.
+    pop_batch=8, timeout_s=60.0), or of SearchConfig's (table_factor, block_size, window).
+    Compilation (on the first call with a config and shapes) happens before the clock starts
+    and is not counted. Chunks are sized to last about chunk_s. Returns a PlanResult (batched
+    like the input) whose wall_s is each scene's time to finish; scenes unfinished at
+    timeout_s get TIMEOUT.
 
     compact_to: once at most this many scenes of a larger batch are still running, they go on
     alone in a batch of compact_to (padded with a finished scene). A step costs in proportion to
@@ -577,6 +647,9 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
     max_expansions: a deterministic budget of expanded nodes per scene (BUDGET when spent);
     None = none. Raises ValueError (naming the value) for a start or goal outside the lattice.
     """
+    settings, eps, config_kw = _settings(settings, eps, overrides)
+    timeout_s, compact_to, path_max = settings.timeout_s, settings.compact_to, settings.path_max
+    pop_batch, capacity = settings.pop_batch, settings.capacity
     batched = np.ndim(lattice.q_start) == 2
     lat.check_vertex(lattice, z_goal)  # before batching, so errors name the caller's index
     if not batched:
@@ -587,15 +660,9 @@ def plan(lattice: Lattice, edge_cost_fn: EdgeCostFn, cost_data, z_goal, eps=1.0,
     eps = np.broadcast_to(np.asarray(eps, np.float64), (n_scenes,))
     if not np.all(np.isfinite(eps)) or np.any(eps < 1.0):
         raise ValueError(f"eps must be finite and >= 1, got {eps}")
-    if not np.isfinite(timeout_s) or timeout_s <= 0:
-        raise ValueError(f"timeout_s must be positive, got {timeout_s}")
-    if isinstance(compact_to, bool) or not isinstance(compact_to, (int, np.integer)) or (
-            compact_to < 0):
-        raise ValueError(f"compact_to must be an int >= 0, got {compact_to!r}")
     if not 0 <= int(max_steps) < 2 ** 31 - 1:
         raise ValueError(f"max_steps must be in [0, 2**31 - 1), got {max_steps}")
-    if max_expansions is not None and not 1 <= int(max_expansions) < NO_BUDGET:
-        raise ValueError(f"max_expansions must be in [1, 2**31 - 1) or None, got {max_expansions}")
+    max_expansions = settings.max_expansions
     budget = NO_BUDGET if max_expansions is None else int(max_expansions)
     config = SearchConfig(edge_cost_fn, heuristic_fn, pop_batch, capacity, **config_kw)
     state = _init_batched(config, lattice, cost_data, jnp.asarray(z_goal),

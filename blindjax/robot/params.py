@@ -58,3 +58,11 @@ CAPSULES = (
 
 SPHERE_EXCESS = 0.008  # sphere radius over its capsule's radius (the issue allows <= 1 cm)
 SURFACE_SPACING = 0.018  # target spacing of surface points (m): gives > 2000 points
+
+# Sensing and motion defaults every backend, the emulator and the estimators share.
+TORQUE_NOISE_NM = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)
+"""σ (Nm) of the joint-torque noise per joint (FACTS.md: a public 100 Hz UR10e log)."""
+JOINT_SPEED = 0.3
+"""rad/s of every executed motion (the paper's cautious reaching speed)."""
+JOINT_ACCEL = 1.0
+"""rad/s² of every executed motion's trapezoidal profile."""

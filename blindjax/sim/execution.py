@@ -17,7 +17,10 @@ from typing import Any, Protocol
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 from flax import struct
+
+from blindjax.world import certified_free
 
 
 @struct.dataclass(frozen=True)
@@ -34,6 +37,12 @@ class ExecutionTruth:
     contact_link: jax.Array
     first_link: jax.Array
     detection_delay_s: jax.Array = -1.0
+
+    @classmethod
+    def unknown(cls) -> ExecutionTruth:
+        """What a real arm knows of the truth: nothing (the defaults above)."""
+        return cls(contact_point=jnp.zeros(3, jnp.float32), contact_link=jnp.int32(-1),
+                   first_link=jnp.int32(99))
 
 
 @struct.dataclass(frozen=True)
@@ -55,6 +64,16 @@ class JointSignals:
     def empty(cls, dof: int = 6) -> JointSignals:
         z = jnp.zeros((0, dof), jnp.float32)
         return cls(t=jnp.zeros((0,), jnp.float32), q=z, qd=z, tau=z, residual=z)
+
+    @classmethod
+    def of_samples(cls, t, q, qd, tau, residual) -> JointSignals:
+        """Recorded samples (W,), (W, 6) ... as float32 signals, t from the window's first
+        sample; `empty` for W = 0."""
+        if len(t) == 0:
+            return cls.empty()
+        f32 = lambda x: jnp.asarray(np.asarray(x), jnp.float32)  # noqa: E731
+        t = np.asarray(t, np.float64)
+        return cls(t=f32(t - t[0]), q=f32(q), qd=f32(qd), tau=f32(tau), residual=f32(residual))
 
 
 @struct.dataclass(frozen=True)
@@ -84,6 +103,21 @@ class Execution:
     truth: ExecutionTruth
 
 
+def observed_execution(grid, robot, path, *, contact: bool, n_done: int, failed_edge: int, q_col,
+                       q_end, exec_s: float, path_length: float,
+                       signals: JointSignals) -> Execution:
+    """One scene's Execution from what a real (or replayed) arm observed: the free space its
+    completed edges of `path` (L, D) certify, and no truth."""
+    f32 = lambda x: jnp.asarray(np.asarray(x), jnp.float32)  # noqa: E731
+    free = certified_free(grid, robot, path, n_done) if len(path) > 1 else \
+        jnp.zeros(grid.shape, bool)
+    return Execution(
+        reached=jnp.bool_(not contact), contact=jnp.bool_(contact), n_done=jnp.int32(n_done),
+        failed_edge=jnp.int32(failed_edge), q_col=f32(q_col), q_end=f32(q_end),
+        exec_s=jnp.float32(exec_s), path_length=jnp.float32(path_length), free=free,
+        signals=signals, truth=ExecutionTruth.unknown())
+
+
 class Executor(Protocol):
     """A backend's execution operator M(q, π), batched: B leading on every input and output.
 
@@ -109,4 +143,4 @@ class Executor(Protocol):
         keys (B,) PRNG keys -> Execution with B leading."""
 
 
-__all__ = ["Execution", "ExecutionTruth", "JointSignals", "Executor"]
+__all__ = ["Execution", "ExecutionTruth", "JointSignals", "Executor", "observed_execution"]

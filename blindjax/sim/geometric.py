@@ -19,6 +19,7 @@ from flax import struct
 
 import blindjax.robot as robot_lib
 from blindjax.errors import config_error
+from blindjax.robot import params
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid, distance_field, free_of_spheres, spheres_hit, swept_margin
 
@@ -46,8 +47,8 @@ class GeometricConfig:
     n_samples: collision samples per edge.
     """
 
-    joint_speed: float = 0.3
-    joint_accel: float = 1.0
+    joint_speed: float = params.JOINT_SPEED
+    joint_accel: float = params.JOINT_ACCEL
     settle_s: float = 1.0
     n_samples: int = 4
     timing: str = "physical"

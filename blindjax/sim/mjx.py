@@ -10,7 +10,7 @@ every lane is). Per step:
   arm         MJX steps the *simulated* arm (masses, inertias, friction off the nominal by
               the model error) with τ − f(q̇) applied, against the scene's obstacles;
   signal      τ_meas = τ + N(0, σ²) (the sensor noise);
-  observer    `blindjax.contact.observer` on (q, q̇, τ_meas) with the nominal model.
+  observer    `blindjax.robot.observer` on (q, q̇, τ_meas) with the nominal model.
 
 Phases: MOVE along the path (joint-space arc length, trapezoidal speed profile at a cautious
 joint_speed); on detection (q_col: where the arm was then) STOP: the reference brakes along the
@@ -48,9 +48,9 @@ from mujoco import mjx
 
 import blindjax.robot as robot_lib
 from blindjax import errors
-from blindjax.contact import observer as obs
 from blindjax.errors import config_error
-from blindjax.robot import params
+from blindjax.robot import dynamics, params
+from blindjax.robot import observer as obs
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.sim.mjx_scene import (
     SceneGeoms,
@@ -81,7 +81,7 @@ class MjxConfig:
     mass_error, inertia_error, friction_error: relative model error of the simulated arm vs
       the observer's model; each link's scale is 1 + error·u, u ~ U(−1, 1) drawn once from
       model_error_seed.
-    gain, threshold: the observer's K_O and thresholds (`contact.observer.ObserverConfig`).
+    gain, threshold: the observer's K_O and thresholds (`blindjax.robot.observer.ObserverConfig`).
     window: W, samples in `Execution.signals`.
     box_slots, capsule_slots, cylinder_slots: obstacle geom slots of the MJX model.
     max_geom_pairs: MJX broad phase: the closest pairs kept per collision function (−1: all).
@@ -89,14 +89,14 @@ class MjxConfig:
     free_samples: samples per edge for the certified-free volume (as geometric n_samples).
     """
 
-    joint_speed: float = 0.3
-    joint_accel: float = 1.0
+    joint_speed: float = params.JOINT_SPEED
+    joint_accel: float = params.JOINT_ACCEL
     stop_s: float = 0.3
     stop_accel: float = 2.0
     settle_s: float = 0.1
     kp: float = 900.0
     kd: float = 60.0
-    noise_nm: tuple[float, ...] = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)
+    noise_nm: tuple[float, ...] = params.TORQUE_NOISE_NM
     mass_error: float = 0.02
     inertia_error: float = 0.1
     friction_error: float = 0.1
@@ -202,7 +202,7 @@ def _along(path, cum, s):
 
 
 def make_rollout(grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig, scene_model,
-                 layout, nominal: obs.ArmDynamics, truth_friction: obs.ArmDynamics):
+                 layout, nominal: dynamics.ArmDynamics, truth_friction: dynamics.ArmDynamics):
     """`rollout(path (L, 6), n_vertices, geoms (one scene), key, max_steps) -> Execution`."""
     dt = config.observer.dt
     ocfg = config.observer
@@ -251,7 +251,7 @@ def make_rollout(grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig, sce
         def body(c: _Carry):
             d = c.data
             q, qd = d.qpos, d.qvel
-            terms = obs.arm_terms(nominal, q, qd)
+            terms = dynamics.arm_terms(nominal, q, qd)
             q_ref, qd_ref, i_move, back_len = reference(c)
             acc = config.kp * (q_ref - q) + config.kd * (qd_ref - qd)
             tau = jnp.clip(terms.mass @ acc + terms.bias + terms.friction, -effort, effort)
@@ -264,7 +264,7 @@ def make_rollout(grid: VoxelGrid, robot: robot_lib.Robot, config: MjxConfig, sce
                 JointSignals(t=c.step * dt, q=q, qd=qd, tau=tau_meas, residual=ob.residual))
             write = jnp.where(c.frozen, c.write, c.write + 1)
             # the arm (what MJX reports touching is the state before this step's integration)
-            d = d.replace(qfrc_applied=tau - obs.friction(truth_friction, qd))
+            d = d.replace(qfrc_applied=tau - dynamics.friction(truth_friction, qd))
             d = mjx.step(model, d)
             touch = robot_contact(layout, d)
             moving = c.phase == MOVE
@@ -379,8 +379,8 @@ class MjxBackend:
             robot, config.slots, mass_scale=mass, inertia_scale=inertia,
             timestep=config.observer.dt, solver_iterations=config.solver_iterations,
             max_geom_pairs=config.max_geom_pairs)
-        self.nominal = obs.arm_dynamics(robot, timestep=config.observer.dt)
-        self.truth_friction = obs.arm_dynamics(robot, friction_scale=fric)
+        self.nominal = dynamics.arm_dynamics(robot, timestep=config.observer.dt)
+        self.truth_friction = dynamics.arm_dynamics(robot, friction_scale=fric)
         rollout = make_rollout(grid, robot, config, mjx.put_model(self.scene_model),
                                self.layout, self.nominal, self.truth_friction)
         self._execute = jax.jit(jax.vmap(rollout, in_axes=(0, 0, 0, 0, None)))

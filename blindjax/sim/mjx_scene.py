@@ -26,8 +26,8 @@ import numpy as np
 from flax import struct
 from mujoco import mjx
 
-from blindjax.contact.observer import scaled_arm
 from blindjax.errors import config_error
+from blindjax.robot.dynamics import scaled_arm
 from blindjax.world.primitives import BOX, CAPSULE, CYLINDER, KIND_NAMES
 
 PARK = 50.0  # m: unused slots sit here (the arm reaches 1.3 m)

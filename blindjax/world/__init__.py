@@ -22,6 +22,7 @@ from blindjax.world.swept import (
     edge_collision,
     free_of_spheres,
     lever_arms,
+    link_voxels,
     n_samples,
     robot_voxels,
     sphere_count,
@@ -36,7 +37,7 @@ from blindjax.world.swept import (
 __all__ = [
     "BOX", "CAPSULE", "CYLINDER", "NO_OBSTACLE", "VOXEL_SIZE", "Primitives", "VoxelGrid", "box",
     "capsule", "certified_free", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
-    "edge_collision", "empty", "free_of_spheres", "lever_arms", "n_samples", "pad", "rasterize", "robot_voxels",
+    "edge_collision", "empty", "free_of_spheres", "lever_arms", "link_voxels", "n_samples", "pad", "rasterize", "robot_voxels",
     "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "spheres_hit_fields",
     "squared_index_distance",
     "swept_count", "swept_margin", "swept_volume",

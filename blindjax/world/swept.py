@@ -274,6 +274,18 @@ def robot_voxels(grid: VoxelGrid, robot, q) -> jax.Array:
     return _robot_voxels(grid, robot, q, _robot_max_radius(robot))
 
 
+def link_voxels(grid: VoxelGrid, robot, q, first_link=0) -> jax.Array:
+    """bool (X, Y, Z): the voxels of links >= first_link at one configuration q (dof,), with the
+    swept margin: every voxel whose contact could have stopped a motion at q (CHS's κ before the
+    unknown region and known-free space are applied; the contact marks' candidates)."""
+    spheres = robot_lib.link_spheres(robot, q)
+    keep = robot.sphere_link >= first_link
+    # Spheres of links before first_link are moved far outside the grid, where nothing stamps.
+    spheres = jnp.where(keep[:, None], spheres, jnp.array([1e3, 1e3, 1e3, 0.0]))
+    max_radius = float(np.max(np.asarray(robot.sphere_radius)))  # robot is closed over: concrete
+    return sphere_voxels(grid, spheres, swept_margin(grid), max_radius)
+
+
 def swept_volume(grid: VoxelGrid, robot, q0, q1, n_samples: int | None = None) -> jax.Array:
     """bool (..., X, Y, Z): S(q0, q1), the union of the samples' voxels with m = voxel_size / 4.
 

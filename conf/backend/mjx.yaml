@@ -2,7 +2,7 @@
 # computed-torque controller on the nominal model executing the path at a cautious speed,
 # joint-torque noise and model error of the simulated arm, the momentum observer online; on a
 # detection the arm stops, rests and retracts to the stopped edge's start.
-# Settings, defaults and their reasons: blindjax.sim.MjxConfig (and contact.observer's
+# Settings, defaults and their reasons: blindjax.sim.MjxConfig (and robot.observer's
 # ObserverConfig for gain/threshold); `python -m experiments.run --cfg job` prints them.
 defaults:
   - mjx_schema

@@ -1,6 +1,5 @@
 # No occupancy predictor: the planner sees only what contacts revealed (CHS, CMAX, "Ŵ (no pred)").
-# The learned predictors (cnn, diffusion) register their options here once blindjax.occupancy
-# ships them.
+# The learned ones are the sibling options cnn and diffusion.
 defaults:
   - none_schema
   - _self_

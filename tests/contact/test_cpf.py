@@ -20,6 +20,7 @@ from blindjax.contact.cpf import (
 )
 from blindjax.errors import ConfigError
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+from blindjax.stages import BACKENDS, LOCALIZERS
 from blindjax.world import VoxelGrid
 
 ROBOT = R.ur10e()
@@ -334,17 +335,16 @@ def test_motion_direction_is_the_way_from_the_edge_start_else_the_last_velocity(
 
 
 def test_contact_cpf_on_the_geometric_backend_stops_with_the_no_signals_error():
-    from blindjax import contact, sim
     from blindjax.sim.geometric import GeometricWorld
     from blindjax.world import distance_field
 
     grid = VoxelGrid.create((-1.0, -1.0, -1.0), (20, 20, 20), 0.1)
-    backend = sim.make_backend("geometric", grid, ROBOT)
+    backend = BACKENDS.make("geometric", grid, ROBOT)
     dist = distance_field(grid, jnp.zeros(grid.shape, bool))[None]
     q = jnp.asarray(np.array([[0.0, -1.0, 1.0, 0.0, 0.0, 0.0]] * 2, np.float32))[None]
     ex = backend(q, jnp.array([2], jnp.int32), GeometricWorld(true_dist=dist),
                  jax.random.split(jax.random.key(0), 1))
-    localizer = contact.make_localizer("cpf", grid, ROBOT, PLAIN)
+    localizer = LOCALIZERS.make("cpf", grid, ROBOT, config=PLAIN)
     assert localizer.needs_signals
     with pytest.raises(ValueError, match="needs a backend with joint signals"):
         localizer(ex, jnp.zeros((1,) + grid.shape, bool), jax.random.split(jax.random.key(1), 1))

@@ -12,8 +12,8 @@ import pytest
 import blindjax.robot as R
 from blindjax.contact import link_estimator as le
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
-from blindjax.contact.observer import ObserverConfig
 from blindjax.errors import ConfigError
+from blindjax.robot.observer import ObserverConfig
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid
 

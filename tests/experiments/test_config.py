@@ -14,14 +14,15 @@ from omegaconf import OmegaConf
 from blindjax.contact import OracleConfig
 from blindjax.loop import LoopConfig
 from blindjax.occupancy import NoPredictorConfig
-from blindjax.planning.costs import CostConfig
+from blindjax.planning.chs import CHSConfig
+from blindjax.planning.search import SearchSettings
 from blindjax.sim import GeometricConfig
 from blindjax.world.scenes import PipesConfig, ShelfConfig, preset
 from experiments import config as C
 
 GROUP_OPTIONS = {
     "domain": ["pipes", "shelf", "empty"],
-    "planner": ["chs", "cmax", "wunknown"],
+    "planner": ["chs", "cmax", "wunknown", "freespace"],
     "predictor": ["none"],
     "backend": ["geometric"],
     "contact": ["oracle"],
@@ -46,10 +47,10 @@ def test_defaults_are_the_library_dataclasses_defaults():
     spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
     assert spec == C.RunSpec(
         seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out", domain="pipes",
-        domain_config=PipesConfig(), loop=LoopConfig(), backend=C.StageSpec("geometric", GeometricConfig()),
+        domain_config=PipesConfig(), loop=LoopConfig(), planner=C.StageSpec("chs", CHSConfig()),
+        backend=C.StageSpec("geometric", GeometricConfig()),
         contact=C.StageSpec("oracle", OracleConfig()),
         predictor=C.StageSpec("none", NoPredictorConfig()))
-    assert spec.planner == "chs" and spec.loop.cost == CostConfig(planner="chs")
     with pytest.raises(dataclasses.FrozenInstanceError):
         spec.seed = 1
 
@@ -61,18 +62,15 @@ def test_every_group_option_composes_to_plain_library_values(group, option):
     if group == "domain":
         assert spec.domain == option
         return
-    section = spec.loop.cost if group == "planner" else getattr(spec, group).config
-    if group == "planner":
-        assert section.planner == option
-    else:
-        assert getattr(spec, group).name == option
+    section = getattr(spec, group).config
+    assert getattr(spec, group).name == option
     # Plain values only: the library never sees OmegaConf or enums.
     for f in dataclasses.fields(section):
         assert type(getattr(section, f.name)) in (str, int, float, bool, type(None), tuple)
 
 
 @pytest.mark.parametrize("section, cls", [
-    ("loop", LoopConfig), ("planner", CostConfig), ("backend", GeometricConfig),
+    ("loop", LoopConfig), ("planner", CHSConfig), ("backend", GeometricConfig),
     ("contact", OracleConfig)])
 def test_every_setting_has_one_home(section, cls):
     """The composed config holds exactly the library dataclass's fields and defaults (the
@@ -81,7 +79,9 @@ def test_every_setting_has_one_home(section, cls):
     node.pop("name", None)
     want = {f.name: f.default for f in dataclasses.fields(cls)
             if not dataclasses.is_dataclass(f.default)}
-    want.pop("planner", None)  # the planner's name is the option's `name`
+    if cls is LoopConfig:  # its search settings are loop. keys too
+        want.update({C.SEARCH_KEYS.get(f.name, f.name): f.default
+                     for f in dataclasses.fields(SearchSettings)})
     assert node == want
 
 
@@ -122,10 +122,10 @@ def test_overrides_are_typed():
                                    "backend.joint_speed=0.5", "seed=7", "contact.noise_m=0",
                                    "planner.alpha=2", "loop.resolution=[0.1,0.1,0.1,0.2,0.3,0.3]"]),
                      output_dir="o")
-    assert spec.loop.eps == 3.0 and type(spec.loop.eps) is float
+    assert spec.loop.search.eps == 3.0 and type(spec.loop.search.eps) is float
     assert (spec.n_scenes, spec.loop.max_iters, spec.backend.config.joint_speed, spec.seed) == \
            (10, 5, 0.5, 7)
-    assert spec.contact.config.noise_m == 0.0 and spec.loop.cost.alpha == 2.0
+    assert spec.contact.config.noise_m == 0.0 and spec.planner.config.alpha == 2.0
     assert spec.loop.resolution == (0.1, 0.1, 0.1, 0.2, 0.3, 0.3)
 
 
@@ -162,9 +162,9 @@ def test_unknown_group_option_lists_the_choices():
 
 
 @pytest.mark.parametrize("override, says", [
-    ("planner.name=astar", "config key planner.name='astar': must be one of chs, cmax, wunknown"),
+    ("planner.name=astar", "unknown planner 'astar'; registered: chs, cmax, freespace, wunknown"),
     ("domain.name=kitchen", "unknown scene domain 'kitchen'; valid domains: "),
-    ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric, mjx"),
+    ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric, mjx, replay, rtde"),
     ("contact.name=kalman", "unknown contact localizer 'kalman'; registered: cpf, oracle"),
     ("predictor.name=gpt", "unknown predictor 'gpt'; registered: cnn, diffusion, none"),
 ])
@@ -179,7 +179,7 @@ def test_typo_or_wrong_type_in_a_yaml_file_fails(tmp_path):
     chs = conf / "planner" / "chs.yaml"
     good = chs.read_text()
     chs.write_text(good + "alpah: 10.0\n")
-    with pytest.raises(ConfigCompositionException, match="Key 'alpah' not in 'PlannerSchema'"):
+    with pytest.raises(ConfigCompositionException, match="Key 'alpah' not in 'ChsSchema'"):
         compose_conf(config_dir=conf)
     chs.write_text(good + "count_near: lots\n")
     with pytest.raises(ConfigCompositionException, match="full_key: planner.count_near"):
@@ -192,7 +192,8 @@ def test_added_key_and_bad_ranges_are_caught_by_to_spec():
         C.to_spec(compose_conf(["+planner.gamma=1"]), output_dir="o")
     for override, key in [("loop.eps=0.5", "loop.eps"), ("n_scenes=0", "n_scenes"),
                           ("batch_size=0", "batch_size"), ("devices=0", "devices"),
-                          ("planner.occupied_threshold=1.5", "planner.occupied_threshold"),
+                          ("planner=wunknown planner.occupied_threshold=1.5",
+                           "planner.occupied_threshold"),
                           ("planner.alpha=-1", "planner.alpha"),
                           ("backend.joint_speed=0", "backend.joint_speed"),
                           ("contact.noise_m=-0.1", "contact.noise_m"),
@@ -200,7 +201,7 @@ def test_added_key_and_bad_ranges_are_caught_by_to_spec():
                           ("loop.capacity=16", "loop.capacity"),
                           ("loop.plan_timeout_s=inf", "loop.plan_timeout_s")]:
         with pytest.raises(ValueError, match=f"config key {key}="):
-            C.to_spec(compose_conf([override]), output_dir="o")
+            C.to_spec(compose_conf(override.split()), output_dir="o")
 
 
 def test_output_dir_needs_a_hydra_job_or_an_argument():
@@ -236,7 +237,7 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
         @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
         def main(cfg):
             spec = to_spec(cfg)
-            print("JOB", spec.domain, spec.planner, spec.n_scenes, spec.output_dir)
+            print("JOB", spec.domain, spec.planner.name, spec.n_scenes, spec.output_dir)
 
         main()
     """))
@@ -262,5 +263,5 @@ def test_resume_key_ignores_what_may_change_on_resume():
     c = C.to_spec(compose_conf(["loop.eps=3"]), output_dir="a")
     assert C.resume_key(a) == C.resume_key(b) != C.resume_key(c)
     key = C.resume_key(a)
-    assert key["loop"]["cost"]["planner"] == "chs" and "output_dir" not in key
+    assert key["planner"]["name"] == "chs" and "output_dir" not in key
     assert key["backend"] == {"name": "geometric", "config": dataclasses.asdict(GeometricConfig())}

@@ -13,6 +13,7 @@ from blindjax.errors import ConfigError
 from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy.diffusion import DiffusionConfig
 from blindjax.occupancy.unet import UNetConfig, cnn_features
+from blindjax.stages import PREDICTORS
 
 SHAPE = (24, 40, 32)
 CNN = UNetConfig(widths=(2, 2, 2, 2), kernels=(3, 3, 3), n_points=1)
@@ -45,7 +46,7 @@ def test_cnn_checkpoint_round_trip_gives_the_same_predictions(cnn_dir):
 
 def test_cnn_predictor_follows_the_protocol_and_keeps_known_voxels(cnn_dir):
     path, _ = cnn_dir
-    pred = occupancy.make_predictor("cnn", "pipes", occupancy.CNNConfig(checkpoint=str(path)))
+    pred = PREDICTORS.make("cnn", "pipes", config=occupancy.CNNConfig(checkpoint=str(path)))
     assert pred.name == "cnn" and pred.informative
     x = _maps()
     est = np.asarray(pred(x, jax.random.split(jax.random.key(0), 2)))
@@ -63,7 +64,7 @@ def test_diffusion_predictor_is_keyed_and_keeps_known_voxels(tmp_path):
     ckpt.save_model(path, "diffusion", DIFF, ckpt.build("diffusion", DIFF), domain="shelf",
                     shape=SHAPE)
     cfg = occupancy.DiffusionPredictorConfig(checkpoint=str(path), n_samples=2, steps=2)
-    pred = occupancy.make_predictor("diffusion", "shelf", cfg)
+    pred = PREDICTORS.make("diffusion", "shelf", config=cfg)
     x = _maps()
     keys = jax.random.split(jax.random.key(0), 2)
     a, b = np.asarray(pred(x, keys)), np.asarray(pred(x, keys))
@@ -76,8 +77,8 @@ def test_diffusion_predictor_is_keyed_and_keeps_known_voxels(tmp_path):
 
 def test_missing_checkpoint_names_the_file(tmp_path):
     with pytest.raises(ckpt.CheckpointError, match=r"nowhere/model.json is missing"):
-        occupancy.make_predictor("cnn", "pipes",
-                                 occupancy.CNNConfig(checkpoint=str(tmp_path / "nowhere")))
+        PREDICTORS.make("cnn", "pipes",
+                                 config=occupancy.CNNConfig(checkpoint=str(tmp_path / "nowhere")))
 
 
 def test_corrupt_description_names_the_file(tmp_path, cnn_dir):

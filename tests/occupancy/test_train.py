@@ -8,6 +8,7 @@ import pytest
 
 from blindjax import occupancy
 from blindjax.occupancy import data
+from blindjax.stages import PREDICTORS
 from experiments import train
 
 SHAPE = (24, 40, 32)
@@ -51,8 +52,8 @@ def test_train_cnn_resumes_and_ships_a_loadable_checkpoint(tmp_path):
     for key in ("bce", "iou", "brier"):
         assert np.isfinite(report["test"][key])
     assert (tmp_path / "results/figures/predictor_cnn_pipes.png").stat().st_size > 1000
-    pred = occupancy.make_predictor(
-        "cnn", "pipes", occupancy.CNNConfig(checkpoint=str(tmp_path / "ckpt/cnn/pipes")))
+    pred = PREDICTORS.make(
+        "cnn", "pipes", config=occupancy.CNNConfig(checkpoint=str(tmp_path / "ckpt/cnn/pipes")))
     x, _ = data.load_split(tmp_path / "data" / "pipes", "test")
     est = np.asarray(pred(x[:2], None))
     occupancy.check_prediction("cnn", est, x[:2].shape)

@@ -9,7 +9,8 @@ from hypothesis import strategies as st
 
 import blindjax.robot as R
 from blindjax import world as W
-from blindjax.planning import chs, costs
+from blindjax.planning import chs, cmax, costs
+from blindjax.stages import PLANNERS
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
@@ -45,7 +46,7 @@ def test_kappa_counts_equal_the_world_swept_count():
     t = np.array([0.5, 1.0], np.float32)[:, None]
     spheres = R.link_spheres(ROBOT, (1 - t) * q0[:, None] + t * q1[:, None]).reshape(24, -1, 4)
     margin = W.swept_margin(GRID)
-    ours = np.asarray(costs.kappa_counts(GRID, spheres, margin, kappa, valid,
+    ours = np.asarray(chs.kappa_counts(GRID, spheres, margin, kappa, valid,
                                          n_near=spheres.shape[1]))
     for i in range(24):
         for h in range(3):
@@ -53,7 +54,7 @@ def test_kappa_counts_equal_the_world_swept_count():
             assert ours[i, h] == int(ref), (i, h)
     assert np.all(ours.sum(axis=0) > 0)
     # fewer tested samples can only lower the count (never prune falsely)
-    few = np.asarray(costs.kappa_counts(GRID, spheres, margin, kappa, valid, n_near=4))
+    few = np.asarray(chs.kappa_counts(GRID, spheres, margin, kappa, valid, n_near=4))
     assert np.all(few <= ours) and np.any(few < ours)
 
 
@@ -64,7 +65,7 @@ def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
     valid = rng.random((4, 64)) < 0.2  # holes, as subtract_free leaves them
     valid[3] = False
     data = data.replace(kappa_idx=jnp.asarray(idx), kappa_valid=jnp.asarray(valid))
-    packed = chs.pack_sets(data, 3)
+    packed = costs.pack_sets(data, 3)
     k = packed.kappa_idx.shape[-2]
     largest = valid[:3].sum(axis=1).max()
     assert k >= largest and k < 2 * largest and k & (k - 1) == 0
@@ -76,10 +77,10 @@ def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
     q0, q1, _ = random_edges(rng, 16)
     spheres = R.link_spheres(ROBOT, q1)
     margin = W.swept_margin(GRID)
-    before = costs.kappa_counts(GRID, spheres, margin, data.kappa_idx[:3], data.kappa_valid[:3], 99)
-    after = costs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99)
+    before = chs.kappa_counts(GRID, spheres, margin, data.kappa_idx[:3], data.kappa_valid[:3], 99)
+    after = chs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99)
     np.testing.assert_array_equal(np.asarray(before), np.asarray(after))
-    assert chs.pack_sets(data, 0).kappa_idx.shape == (0, 1, 3)
+    assert costs.pack_sets(data, 0).kappa_idx.shape == (0, 1, 3)
 
 
 def test_chs_validity_is_the_product_formula():
@@ -87,9 +88,9 @@ def test_chs_validity_is_the_product_formula():
     counts = rng.integers(0, 10, (5, 3)).astype(np.float32)
     sizes = np.array([10, 20, 0], np.float32)
     want = np.prod(np.where(sizes > 0, 1 - counts / np.maximum(sizes, 1), 1.0), axis=1)
-    got = np.asarray(costs.chs_validity(counts, sizes, np.ones(3, bool)))
+    got = np.asarray(chs.chs_validity(counts, sizes, np.ones(3, bool)))
     np.testing.assert_allclose(got, want, rtol=1e-6)
-    full = np.asarray(costs.chs_validity(np.array([[10.0]]), np.array([10.0]), np.array([False])))
+    full = np.asarray(chs.chs_validity(np.array([[10.0]]), np.array([10.0]), np.array([False])))
     assert full[0] > 0  # an inexact (subsampled) set never proves invalidity
 
 
@@ -102,7 +103,7 @@ def test_cmax_penalty_matches_brute_force():
     z[0] = inv_z[0]
     a = rng.integers(0, 3, 50).astype(np.int32)
     a[0] = inv_a[0]
-    got = np.asarray(costs.cmax_penalty(z, a, inv_z, inv_a, valid, 3.0))
+    got = np.asarray(cmax.cmax_penalty(z, a, inv_z, inv_a, valid, 3.0))
     for i in range(50):
         best = 0.0
         for k in range(7):
@@ -124,7 +125,7 @@ def test_cmax_penalty_in_radians_matches_brute_force(flat):
     z = np.concatenate([inv_z[:2], rng.integers(-4, 5, (60, 6))]).astype(np.int32)
     a = np.concatenate([inv_a[:2], rng.integers(0, 2, 60)]).astype(np.int32)
     delta = 0.5
-    got = np.asarray(costs.cmax_penalty(z, a, inv_z, inv_a, np.ones(6, bool), delta, scale, flat))
+    got = np.asarray(cmax.cmax_penalty(z, a, inv_z, inv_a, np.ones(6, bool), delta, scale, flat))
     for i in range(len(z)):
         best = 0.0
         for k in range(6):
@@ -161,10 +162,10 @@ def contact_hypotheses(rng, occ, n_contacts):
         mask = chs.hypothesis_voxels(GRID, ROBOT, jnp.asarray(q), first, jnp.ones(GRID.shape, bool))
         assert np.any(np.asarray(mask) & occ)  # κ holds an occupied voxel
         data = chs.add_hypothesis(data, slot, mask, jax.random.key(slot))
-        data = chs.add_invalid_edge(data, slot, jnp.zeros(6, jnp.int32) + slot, 0)
+        data = costs.add_invalid_edge(data, slot, jnp.zeros(6, jnp.int32) + slot, 0)
         slot += 1
     assert slot == n_contacts, slot
-    return chs.subtract_free(data, jnp.asarray(free)), dist
+    return costs.subtract_free(data, jnp.asarray(free)), dist
 
 
 @settings(max_examples=3, deadline=None, derandomize=True,
@@ -180,8 +181,8 @@ def test_chs_and_cmax_never_prune_a_free_edge(seed):
     assume(free_edges.sum() >= 5)  # a draw whose random world leaves almost no edge free
     z = jnp.asarray(rng.integers(10, 20, (256, 6)), jnp.int32)  # not the invalidated vertices
     for planner in ("chs", "cmax"):
-        fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner=planner),
-                                          resolution=np.full(6, 0.05)))
+        fn = jax.jit(PLANNERS.make(planner, GRID, ROBOT).make_edge_cost(
+            resolution=np.full(6, 0.05)))
         c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
         assert np.all(np.isfinite(c[free_edges])), planner
         assert np.all(c >= np.linalg.norm(q1 - q0, axis=1) - 1e-6)  # heuristic stays admissible
@@ -204,7 +205,7 @@ def test_wunknown_can_prune_a_free_edge_from_a_noisy_contact():
     estimate[tuple(est)] = 1.0
     data = costs.empty_cost_data(GRID, 0, 8, 1).replace(
         level_dist=costs.level_distance_fields(GRID, jnp.asarray(estimate), W.distance_field))
-    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="wunknown", beta=1.0)))
+    fn = jax.jit(PLANNERS.make("wunknown", GRID, ROBOT).make_edge_cost())
     z = jnp.zeros((64, 6), jnp.int32)
     c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert np.isinf(c[0])
@@ -212,14 +213,43 @@ def test_wunknown_can_prune_a_free_edge_from_a_noisy_contact():
                            kappa_valid=jnp.zeros((0, 8), bool), kappa_exact=jnp.zeros((0,), bool))
     c_dist = np.linalg.norm(q1[0] - q0[0])
     # With a (learned) predictor, CHS reads the map: biased, not pruned ...
-    chs_fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0),
-                                          with_predictor=True))
+    chs_fn = jax.jit(PLANNERS.make("chs", GRID, ROBOT).make_edge_cost(with_predictor=True))
     c_chs = np.asarray(chs_fn(no_sets, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert np.isfinite(c_chs[0]) and c_chs[0] > c_dist
     # ... and vanilla CHS ignores it (paper, Results): beta applies only with a predictor.
-    vanilla = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="chs", beta=1.0)))
+    vanilla = jax.jit(PLANNERS.make("chs", GRID, ROBOT).make_edge_cost())
     c_van = np.asarray(vanilla(no_sets, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert c_van[0] == pytest.approx(c_dist, rel=1e-6)
+
+
+def test_freespace_treats_unknown_as_free_and_contact_marks_as_occupied():
+    """The free-space assumption on a partial map (unknown 0.5, one contact mark 1.0): an edge
+    costs exactly its length unless its swept volume meets the mark (`edge_collision` against
+    the mark alone, the reference), then it is pruned; Ŵ on the same map pays for the unknown
+    voxels its edges sweep."""
+    rng = np.random.default_rng(11)
+    q0, q1, a = random_edges(rng, 64)
+    sph = np.asarray(R.link_spheres(ROBOT, q1[0]))
+    idx = np.asarray(GRID.world_to_index(sph[:, :3]))
+    inside = np.all((idx >= 0) & (idx < np.array(GRID.shape)), axis=1)
+    mark = np.zeros(GRID.shape, bool)
+    mark[tuple(idx[np.argmax(inside)])] = True
+    estimate = np.where(mark, 1.0, 0.5).astype(np.float32)
+    data = costs.empty_cost_data(GRID, 0, 8, 1).replace(
+        level_dist=costs.level_distance_fields(GRID, jnp.asarray(estimate), W.distance_field))
+    z = jnp.zeros((64, 6), jnp.int32)
+    args = (data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a))
+    c_free = np.asarray(jax.jit(PLANNERS.make("freespace", GRID, ROBOT).make_edge_cost())(*args))
+    c_w = np.asarray(jax.jit(PLANNERS.make("wunknown", GRID, ROBOT).make_edge_cost())(*args))
+    hit, _ = W.edge_collision(GRID, W.distance_field(GRID, jnp.asarray(mark)), ROBOT, q0, q1,
+                              n_samples=4)
+    hit = np.asarray(hit)
+    assert hit[0] and not hit.all()
+    c_dist = np.linalg.norm(q1 - q0, axis=1)
+    assert np.all(np.isinf(c_free[hit]))
+    np.testing.assert_allclose(c_free[~hit], c_dist[~hit], rtol=1e-6)
+    assert np.all(np.isinf(c_w[hit]))
+    np.testing.assert_allclose(c_w[~hit], c_dist[~hit] * (1 + 0.3), rtol=1e-5)  # 0.5 > level 0.3
 
 
 def test_known_occupancy_and_invalidated_edges_are_infinite():
@@ -232,21 +262,22 @@ def test_known_occupancy_and_invalidated_edges_are_infinite():
     wall[tuple(idx[np.argmax(inside)])] = True
     data = costs.empty_cost_data(GRID, 0, 8, 2).replace(known_dist=W.distance_field(GRID, jnp.asarray(wall)))
     z = jnp.asarray(np.arange(16)[:, None] * np.ones(6), jnp.int32)
-    data = chs.add_invalid_edge(data, 0, z[3], a[3])
-    fn = jax.jit(costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax"),
-                                      resolution=np.full(6, 0.05)))
+    data = costs.add_invalid_edge(data, 0, z[3], a[3])
+    fn = jax.jit(PLANNERS.make("cmax", GRID, ROBOT).make_edge_cost(resolution=np.full(6, 0.05)))
     c = np.asarray(fn(data, jnp.asarray(q0), jnp.asarray(q1), z, jnp.asarray(a)))
     assert np.isinf(c[0]) and np.isinf(c[3])
 
 
 def test_bad_cost_config_is_a_clear_error():
-    with pytest.raises(ValueError, match="planner='rrt': must be one of chs, cmax, wunknown"):
-        costs.CostConfig(planner="rrt")
+    with pytest.raises(ValueError, match="unknown planner 'rrt'; registered: chs, cmax, freespace, wunknown"):
+        PLANNERS.get("rrt")
     with pytest.raises(ValueError, match="alpha=-1: must be finite and >= 0"):
-        costs.CostConfig(alpha=-1)
+        chs.CHSConfig(alpha=-1)
     with pytest.raises(ValueError, match="occupied_threshold=0.75: must be one of"):
-        costs.CostConfig(occupied_threshold=0.75)
+        PLANNERS.config("wunknown", occupied_threshold=0.75)
     with pytest.raises(ValueError, match="cmax_metric='manhattan': must be one of"):
-        costs.CostConfig(cmax_metric="manhattan")
+        cmax.CMAXConfig(cmax_metric="manhattan")
     with pytest.raises(ValueError, match="needs the lattice resolution"):
-        costs.make_edge_cost(GRID, ROBOT, costs.CostConfig(planner="cmax"))
+        cmax.CMAX(GRID, ROBOT).make_edge_cost()
+    with pytest.raises(TypeError, match="planner 'cmax' takes a CMAXConfig, got CHSConfig"):
+        PLANNERS.make("cmax", GRID, ROBOT, config=chs.CHSConfig())

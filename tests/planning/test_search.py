@@ -204,7 +204,7 @@ def test_expansion_budget_is_deterministic():
     roomy = search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
                         timeout_s=60.0, max_expansions=10 * n)
     _assert_same(roomy, free)
-    with pytest.raises(ValueError, match="max_expansions must be in"):
+    with pytest.raises(ValueError, match="max_expansions must be a positive int below 2"):
         search.plan(la, ref.toy_cost, cost, z_goal, 1.0, pop_batch=8, capacity=CAPACITY,
                     max_expansions=0)
 
@@ -266,7 +266,7 @@ def _stack(trees):
 def test_batched_plan_equals_per_scene():
     ps = _batch_problems(5)
     eps = np.array([1.0, 1.0, 2.0, 1.0, 3.0])
-    kw = dict(pop_batch=8, capacity=CAPACITY)
+    kw = dict(pop_batch=8, capacity=CAPACITY, path_max=1024)
     rb = search.plan(_stack([p["lattice"] for p in ps]), ref.toy_cost,
                      _stack([p["cost"] for p in ps]), np.stack([p["z_goal"] for p in ps]),
                      eps, **kw)
@@ -361,7 +361,7 @@ def test_host_boundary_errors():
         search.plan(la, ref.toy_cost, cost, np.array([1, 0]), 0.5, capacity=64, pop_batch=2)
     with pytest.raises(ValueError, match="capacity"):
         search.plan(la, ref.toy_cost, cost, np.array([1, 0]), capacity=100, pop_batch=2)
-    with pytest.raises(ValueError, match="compact_to must be an int >= 0, got -1"):
+    with pytest.raises(ValueError, match=r"compact_to must be >= 0 \(0 = off\), got -1"):
         search.plan(la, ref.toy_cost, cost, np.array([1, 0]), capacity=64, pop_batch=2,
                     compact_to=-1)
 

@@ -10,6 +10,7 @@ import blindjax.robot as R
 from blindjax import contact, sim
 from blindjax import world as W
 from blindjax.sim.geometric import GeometricWorld, trapezoid_time
+from blindjax.stages import BACKENDS, LOCALIZERS
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (48, 64, 48))
@@ -45,7 +46,7 @@ def pipe_scene():
     return path, occ
 
 
-BACKEND = sim.make_backend("geometric", GRID, ROBOT)
+BACKEND = BACKENDS.make("geometric", GRID, ROBOT)
 
 
 def execute(path, dist, key=0):
@@ -114,7 +115,7 @@ def test_free_path_reaches_and_noise_moves_the_estimate(pipe_scene):
     np.testing.assert_allclose(float(ex.exec_s), float(trapezoid_time(length, 0.3, 1.0)), rtol=1e-5)
     dist = W.distance_field(GRID, jnp.asarray(occ))
     ex = execute(path, dist)
-    oracle = contact.make_localizer("oracle", GRID, ROBOT)
+    oracle = LOCALIZERS.make("oracle", GRID, ROBOT)
     batch = jax.tree.map(lambda x: jnp.stack([x] * 8), ex)
     est = oracle(batch, jnp.zeros((8,) + GRID.shape, bool), jax.random.split(jax.random.key(0), 8))
     ests = np.asarray(est.point)
@@ -128,7 +129,7 @@ def test_free_path_reaches_and_noise_moves_the_estimate(pipe_scene):
         assert link == int(ROBOT.surface_link[i]) and np.allclose(n, normals[i], atol=1e-6)
     assert np.all(np.asarray(est.valid)) and np.all(np.asarray(est.first_link) == ex.truth.first_link)
     # without noise the oracle returns the true point
-    exact = contact.make_localizer("oracle", GRID, ROBOT, contact.OracleConfig(noise_m=0.0))
+    exact = LOCALIZERS.make("oracle", GRID, ROBOT, config=contact.OracleConfig(noise_m=0.0))
     e0 = exact(batch, jnp.zeros((8,) + GRID.shape, bool), jax.random.split(jax.random.key(0), 8))
     np.testing.assert_allclose(np.asarray(e0.point[0]), np.asarray(ex.truth.contact_point),
                                atol=1e-6)
@@ -136,10 +137,10 @@ def test_free_path_reaches_and_noise_moves_the_estimate(pipe_scene):
 
 def test_unknown_stage_names_are_clear_errors():
     with pytest.raises(ValueError, match="unknown backend 'mujoco'; registered: geometric"):
-        sim.make_backend("mujoco", GRID, ROBOT)
+        BACKENDS.make("mujoco", GRID, ROBOT)
     with pytest.raises(ValueError, match="unknown contact localizer 'kalman'; registered: "
                                          "(cpf, oracle|oracle, cpf)"):
-        contact.make_localizer("kalman", GRID, ROBOT)
+        LOCALIZERS.make("kalman", GRID, ROBOT)
     with pytest.raises(ValueError, match="joint_speed=-1.0: must be > 0"):
         sim.GeometricConfig(joint_speed=-1.0)
 

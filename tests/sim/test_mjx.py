@@ -8,12 +8,12 @@ import numpy as np
 import pytest
 
 import blindjax.robot as R
-from blindjax import sim
 from blindjax import world as W
 from blindjax.errors import ConfigError
 from blindjax.sim.geometric import GeometricWorld, trapezoid_time
 from blindjax.sim.mjx import MjxConfig, MjxWorld
 from blindjax.sim.mjx_scene import SlotCounts, scene_geoms
+from blindjax.stages import BACKENDS
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (48, 64, 48))
@@ -47,7 +47,7 @@ def runs():
     path = pipe_path()
     pipe = W.capsule([PIPE["x"], -0.4, PIPE["z"]], [PIPE["x"], 0.4, PIPE["z"]], PIPE["radius"])
     far = W.capsule([5.0, -0.4, 5.0], [5.0, 0.4, 5.0], 0.02)  # out of reach: no obstacle
-    backend = sim.make_backend("mjx", GRID, ROBOT, CONFIG)
+    backend = BACKENDS.make("mjx", GRID, ROBOT, config=CONFIG)
     world = backend.world_of(_Scenes(batch(pipe, far)))
     paths = np.stack([path, path])
     ex = backend(paths, np.array([len(path)] * 2, np.int32), world,
@@ -62,7 +62,7 @@ def test_contact_at_the_pipe_is_detected_stopped_and_retracted(runs):
     e = int(ex.failed_edge[0])
     # the voxel model is conservative (inflated spheres, half-voxel rasterization): the
     # geometric backend meets the pipe on the same edge or earlier
-    geo = sim.make_backend("geometric", GRID, ROBOT)
+    geo = BACKENDS.make("geometric", GRID, ROBOT)
     dist = W.distance_field(GRID, W.rasterize(GRID, pipe))
     g = geo(jnp.asarray(path)[None], jnp.array([len(path)], jnp.int32),
             GeometricWorld(true_dist=dist[None]), jax.random.key(0)[None])
@@ -117,7 +117,7 @@ def test_bad_inputs_and_settings_are_clear_errors():
     with pytest.raises(ValueError, match=r"scene 0 of test has 3 box geoms but the MJX model "
                                          r"has 2 box slots"):
         scene_geoms(jax.tree.map(lambda x: x[None], three_boxes), SlotCounts(2, 1, 1), "test")
-    backend = sim.make_backend("mjx", GRID, ROBOT, CONFIG)  # input checks run before any compile
+    backend = BACKENDS.make("mjx", GRID, ROBOT, config=CONFIG)  # input checks run before any compile
     world = MjxWorld(geoms=None)
     paths = np.zeros((1, 4, 6), np.float32)
     keys = jax.random.split(jax.random.key(0), 1)

@@ -20,6 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from blindjax.robot import ur10e
+from blindjax.robot.mjcf import mjcf_xml
 from blindjax.world import (
     BOX,
     CAPSULE,
@@ -503,9 +505,6 @@ def scene_mjcf(scenes: Scenes, i: int, *, alpha: dict[int, float] | None = None,
     World geoms only collide with the robot (contype/conaffinity), so cylinders never pair with
     boxes and the model loads in MJX. `alpha` maps labels to rgba alpha (rendering only).
     """
-    from blindjax.robot import ur10e
-    from blindjax.robot.mjcf import mjcf_xml
-
     i = int(i)
     if not 0 <= i < scenes.n:
         raise IndexError(f"scene index {i} out of range for {scenes.n} scenes")

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 import blindjax.robot as R
-from blindjax.contact import observer as O
 from blindjax.errors import ConfigError
+from blindjax.robot import dynamics as D
+from blindjax.robot import observer as O
 
 ROBOT = R.ur10e()
-NOMINAL = O.arm_dynamics(ROBOT)
+NOMINAL = D.arm_dynamics(ROBOT)
 # A model error of the size the MJX backend draws by default: masses ±2 %, inertias ±10 %,
 # friction ±10 %, with alternating signs (the simulated arm vs the observer's model).
 SIGNS = np.array([1, -1, 1, -1, 1, -1], float)
@@ -25,14 +26,14 @@ Q0 = np.array([0.3, -1.6, 1.7, -1.5, -1.5, 0.4])
 
 def c_model(mass_scale=1.0, inertia_scale=1.0, friction_scale=1.0):
     """The simulated arm in the C engine (same scalings as `arm_dynamics`)."""
-    mj = O.arm_mjmodel(ROBOT)
+    mj = D.arm_mjmodel(ROBOT)
     mj.body_mass[2:8] *= np.broadcast_to(mass_scale, (6,))
     mj.body_inertia[2:8] *= np.broadcast_to(inertia_scale, (6,))[:, None]
     return mj, np.broadcast_to(friction_scale, (6,))
 
 
 def c_friction(qd, scale):
-    return (np.asarray(O.VISCOUS) * qd + np.asarray(O.COULOMB) * np.tanh(qd / O.COULOMB_VELOCITY)) * scale
+    return (np.asarray(D.VISCOUS) * qd + np.asarray(D.COULOMB) * np.tanh(qd / D.COULOMB_VELOCITY)) * scale
 
 
 def simulate(steps, q_ref, *, truth=(1.0, 1.0, 1.0), force=None, noise=None, seed=0):
@@ -96,7 +97,7 @@ def test_mass_matrix_and_bias_match_the_c_engine():
     mj, _ = c_model()
     d = mujoco.MjData(mj)
     rng = np.random.default_rng(1)
-    terms = jax.jit(O.arm_terms)
+    terms = jax.jit(D.arm_terms)
     for _ in range(5):
         q, qd = rng.uniform(-3, 3, 6), rng.uniform(-1.5, 1.5, 6)
         d.qpos[:], d.qvel[:] = q, qd
@@ -121,9 +122,9 @@ def test_mass_matrix_and_bias_match_the_c_engine():
         beta = d.qfrc_bias - mdot @ qd
         np.testing.assert_allclose(np.asarray(t.beta), beta, atol=1e-4 * np.abs(beta).max() + 1e-5)
     # the model error scales what it says
-    heavy = O.arm_dynamics(ROBOT, mass_scale=2.0)
-    g1 = np.asarray(O.bias_force(heavy, jnp.asarray(Q0, jnp.float32), jnp.zeros(6)))
-    g0 = np.asarray(O.bias_force(NOMINAL, jnp.asarray(Q0, jnp.float32), jnp.zeros(6)))
+    heavy = D.arm_dynamics(ROBOT, mass_scale=2.0)
+    g1 = np.asarray(D.bias_force(heavy, jnp.asarray(Q0, jnp.float32), jnp.zeros(6)))
+    g0 = np.asarray(D.bias_force(NOMINAL, jnp.asarray(Q0, jnp.float32), jnp.zeros(6)))
     np.testing.assert_allclose(g1, 2 * g0, rtol=1e-4, atol=1e-4)
 
 
@@ -201,7 +202,7 @@ def test_settings_and_inputs_are_checked():
     with pytest.raises(ConfigError, match="threshold"):
         O.ObserverConfig(threshold=(1.0, 1.0, -1.0, 1.0, 1.0, 1.0))
     with pytest.raises(ConfigError, match="mass_scale"):
-        O.arm_dynamics(ROBOT, mass_scale=-1.0)
+        D.arm_dynamics(ROBOT, mass_scale=-1.0)
     z = np.zeros((10, 6))
     bad = z.copy()
     bad[3, 2] = np.nan

@@ -31,12 +31,12 @@ import copy
 import dataclasses
 import typing
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
+from blindjax import resources
 from blindjax.contact import LOCALIZERS
 from blindjax.errors import ConfigError
 from blindjax.loop import LoopConfig
@@ -45,8 +45,9 @@ from blindjax.planning.costs import CostConfig
 from blindjax.sim import BACKENDS
 from blindjax.world import scenes as scene_lib
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "conf"
-"""Absolute path of the repository's `conf/` tree (for `hydra.main` and the compose API)."""
+CONFIG_DIR = resources.conf_dir()
+"""Absolute path of the `conf/` tree (for `hydra.main` and the compose API): the repository's,
+an installed wheel's copy, or $BLINDJAX_CONF (`blindjax.resources`)."""
 
 STAGE_GROUPS = {"backend": BACKENDS, "contact": LOCALIZERS, "predictor": PREDICTORS}
 """Config groups whose options are registered stages: option `<name>` has schema

@@ -46,13 +46,14 @@ import numpy as np
 from flax import nnx, struct
 
 import blindjax.robot as robot_lib
+from blindjax import resources
 from blindjax.contact.nnls import cone_rays
 from blindjax.contact.observer import ObserverConfig
 from blindjax.errors import config_error
 
 N_CLASSES = 6  # links 1..6 (the base, link 0, cannot be seen by the joints)
-REPO = Path(__file__).resolve().parents[2]
-SHIPPED = "results/checkpoints/link_estimator"
+REPO = resources.SOURCE_ROOT
+SHIPPED = str(resources.checkpoint_dir() / "link_estimator")
 SENSOR_STD = (0.5, 0.5, 0.5, 0.13, 0.13, 0.13)  # FACTS.md, a public 100 Hz UR10e log
 FREE_MOTION_RESIDUAL = (3.2, 3.9, 1.7, 0.6, 0.4, 0.3)  # observer.py, max |r| under model error
 

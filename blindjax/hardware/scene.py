@@ -26,10 +26,11 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from blindjax import resources
 from blindjax.hardware.config import RTDEConfig
 from blindjax.world import primitives as prim
 
-SCENE_DIR = pathlib.Path(__file__).resolve().parents[2] / "conf" / "scene"
+SCENE_DIR = resources.scene_dir()
 
 
 class SceneError(ValueError):

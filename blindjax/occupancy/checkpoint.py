@@ -19,11 +19,12 @@ import numpy as np
 import orbax.checkpoint as ocp
 from flax import nnx
 
+from blindjax import resources
 from blindjax.occupancy.diffusion import Denoiser, DiffusionConfig
 from blindjax.occupancy.unet import UNet, UNetConfig
 
-REPO_ROOT = Path(__file__).resolve().parents[2]
-SHIPPED = REPO_ROOT / "results" / "checkpoints"
+REPO_ROOT = resources.SOURCE_ROOT
+SHIPPED = resources.checkpoint_dir()  # the repository's results/checkpoints or a wheel's copy
 
 
 @contextlib.contextmanager
@@ -44,8 +45,15 @@ class CheckpointError(ValueError):
 
 
 def shipped_path(kind: str, domain: str) -> Path:
-    """The checkpoint shipped for predictor `kind` and `domain`."""
-    return SHIPPED / kind / domain
+    """The checkpoint shipped for predictor `kind` and `domain`; CheckpointError naming the
+    directory when there is none."""
+    path = SHIPPED / kind / domain
+    if not path.is_dir():
+        raise CheckpointError(f"no shipped {kind} checkpoint at {path}; set "
+                              f"{resources.CHECKPOINTS_ENV} to a directory holding "
+                              f"{kind}/{domain}/, pass predictor.checkpoint=PATH, or train one "
+                              f"with python -m experiments.train predictor={kind} domain={domain}")
+    return path
 
 
 def config_to_json(kind: str, config) -> dict:

@@ -33,20 +33,21 @@ import copy
 import dataclasses
 import typing
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
+from blindjax import resources
 from blindjax.errors import ConfigError
 from blindjax.loop import LoopConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "conf"
-"""Absolute path of the repository's `conf/` tree (for `hydra.main` and the compose API)."""
+CONFIG_DIR = resources.conf_dir()
+"""Absolute path of the `conf/` tree (for `hydra.main` and the compose API): the repository's,
+an installed wheel's copy, or $BLINDJAX_CONF (`blindjax.resources`)."""
 
 STAGE_GROUPS = {"planner": PLANNERS, "backend": BACKENDS, "contact": LOCALIZERS,
                 "predictor": PREDICTORS}

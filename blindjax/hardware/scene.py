@@ -26,6 +26,7 @@ import jax.numpy as jnp
 import numpy as np
 import yaml
 
+from blindjax import resources
 from blindjax.hardware.config import RTDEConfig
 from blindjax.hardware.rtde_backend import PathRefused, check_path
 from blindjax.planning.task import Task
@@ -33,7 +34,7 @@ from blindjax.robot import link_spheres, ur10e
 from blindjax.world import primitives as prim
 from blindjax.world.distance import distance_field
 
-SCENE_DIR = pathlib.Path(__file__).resolve().parents[2] / "conf" / "scene"
+SCENE_DIR = resources.scene_dir()
 
 
 class SceneError(ValueError):

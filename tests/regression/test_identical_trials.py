@@ -48,4 +48,7 @@ def test_trials_are_identical_to_those_recorded_before_the_stages_were_pluggable
         # another path, 2.16 against 2.62 rad, with 1.7 % fewer expansions, the same outcome).
         assert g.pop("path_length") == pytest.approx(w.pop("path_length"), rel=0.25)
         assert g.pop("expansions") == pytest.approx(w.pop("expansions"), rel=0.05)
+        # num_marked came after the recording: a surviving mark needs a contact.
+        assert "num_marked" not in w
+        assert 0 <= g.pop("num_marked") <= g["num_contacts"]
         assert g == w

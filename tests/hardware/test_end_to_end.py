@@ -32,7 +32,10 @@ def test_a_trial_detects_localizes_retracts_replans_and_reaches_the_goal(tmp_pat
         proc = subprocess.run(
             [sys.executable, "-m", "experiments.run", "~experiment", "domain=shelf", "backend=rtde",
              f"robot.host={host}", f"scene={SCENE}", "contact=cpf", "n_scenes=1",
-             f"backend.log_dir={tmp_path / 'logs'}", f"hydra.run.dir={tmp_path / 'run'}"],
+             f"backend.log_dir={tmp_path / 'logs'}", f"hydra.run.dir={tmp_path / 'run'}",
+             # the trial, not the CPU's speed, is under test: on a busy 2-core CPU one plan
+             # can take longer than the paper's 5 s
+             "loop.plan_timeout_s=60"],
             cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     trial = pq.read_table(tmp_path / "run" / "trials.parquet").to_pylist()

@@ -16,6 +16,7 @@ To add a stage, write its module and register it below (`docs/design.md` says ho
 from __future__ import annotations
 
 from blindjax.contact import CPFConfig, CPFLocalizer, OracleConfig, OracleLocalizer
+from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
 from blindjax.hardware import ReplayBackend, ReplayConfig, RTDEBackend, RTDEConfig
 from blindjax.occupancy import (
     CNNConfig,
@@ -56,6 +57,9 @@ LOCALIZERS.register("oracle", OracleLocalizer, OracleConfig,
                     "true contact point + N(0, σ²), projected to the surface (paper's simulation)")
 LOCALIZERS.register("cpf", CPFLocalizer, CPFConfig,
                     "contact particle filter on the observer's residual (needs joint signals)")
+LOCALIZERS.register("posterior", PosteriorLocalizer, PosteriorConfig,
+                    "exhaustive posterior over the surface samples, decided for the 4 cm "
+                    "criterion (needs joint signals)")
 
 PREDICTORS = Registry("predictor")
 PREDICTORS.register("none", NoPredictor, NoPredictorConfig,

@@ -1,38 +1,40 @@
-"""How well the contact particle filter localizes contacts, with its refinements and without.
+"""How well contacts are localized, measured honestly: no ground truth in any estimator's input.
 
-    python -m experiments.contact_eval [--source synthetic|mjx] [--contacts 200] [--seed 0]
-        [--domains pipes,shelf] [--particles 250] [--batch 25] [--out results/contact_eval]
+    python -m experiments.contact_eval [--source loop|uniform|mjx] [--contacts 200]
+        [--domains pipes,shelf] [--estimators cpf,posterior] [--particles 250] [--seed 0]
+        [--batch 25] [--out results/contact_eval]
 
-For every variant — all refinements on, none, and each alone (admissible, unexplored,
-link_estimator) — it runs `contact=cpf`'s localizer (`CPFLocalizer`, the loop's own stage)
-on the same contacts and keys, and reports the fraction of estimates within 4 cm (the paper's
-measure: 73 % on the real UR10e with the refinements, +20 points from them) and 2 cm, the
-median error, and the fraction on the true link; beside them the exhaustive reference for
-"none" and "all": the maximum-likelihood surface sample by brute force over every candidate
-(argmin ℓ − 2 log w_link), the best a single-residual estimator can do, which the filter
-approximates. Prints a table, writes
-results/contact_eval/<source>[_<domains>]_<device>.json and a figure (the error CDF of each variant and
-the within-4 cm bars) beside it.
+Every estimator variant (the particle filter, `contact=cpf`, and the exhaustive posterior,
+`contact=posterior`; each with no refinement, each refinement alone, and all three) runs on the
+same contacts. Reported per variant, overall and per true link: the fraction within 4 cm (the
+paper's measure: 73 % on the real UR10e) and 2 cm, the median error and the fraction on the
+true link. The residual noise model is stated in the record: the posterior's Σ is fitted on
+the observer's free-motion residual (`contact.posterior.FITTED_RESIDUAL_STD`), the filter's is
+the sensor noise it assumes (`CPFConfig.residual_std`). Writes
+results/contact_eval/<source>[_<domains>]_<device>.json and a figure beside it.
 
-Sources of contacts:
-  mjx        the registered `mjx` backend through the `Executor` protocol: scenes of each
-             domain, straight and perturbed start-to-goal paths executed, the executions that
-             stopped at a contact kept; the estimate is compared with
-             `execution.truth.contact_point`. Known free: what the execution's completed
-             edges certified (`execution.free`), as on the loop's first contact.
-  synthetic  `blindjax.contact.link_estimator.synthetic_contacts` (the link estimator's
-             training model; other seeds): held force, the observer's response, sensor noise
-             and model-error bias. Known free: the voxels the robot's surface samples passed
-             through over the last 0.05–0.5 rad of its motion (the earlier, certified part of
-             the path), less those within 3 cm of the contact (the obstacle is there).
+Sources of contacts, and what each estimator is given:
+  loop     the contacts the plan–execute loop makes: sampled scenes of each domain, the loop's
+           first CHS plan from the start executed on the geometric backend, each first contact
+           kept (q_col, the motion into it, the true surface sample as the truth). The joint
+           residual is synthesized for that contact (`contact.synthetic.observe`: a held force
+           in the sample's friction cone, the observer's response, sensor noise, model-error
+           bias). Known free: the execution's `free`, the loop's own `certified_free` over the
+           completed edges.
+  uniform  configurations uniform over the joint limits, the contact link uniform over 1..6
+           (`contact.synthetic.synthetic_contacts`), approached along the contact's motion.
+           The obstacle is a 2 cm sphere touching the contact sample on its outward side; the
+           stopped edge began where the robot's voxel set was last clear of it (the geometric
+           backend's rule) and a random fraction of a lattice step more, after three completed
+           edges of 0.1 rad (an approach whose completed edges meet it is redrawn). Known free
+           is `certified_free` of the completed edges: free space that cannot hold the contact
+           because an obstacle is really there, not because a ball was cut around the answer.
+  mjx      the registered `mjx` backend (on a GPU): straight and perturbed start-to-goal paths
+           of sampled scenes, the executions that stopped at a true contact; known free: the
+           execution's `free`.
 
-On the GPU, 500+ MJX contacts (one domain per call keeps each under 10 minutes; scenes are
-generated on the host, ~1 s each on a CPU):
-    python -m experiments.contact_eval --source mjx --domains pipes --contacts 300 --batch 200
-    python -m experiments.contact_eval --source mjx --domains shelf --contacts 300 --batch 200
-
-On a 2-core CPU: 200 synthetic contacts take ~3 min (all five variants); the MJX source ~1–2
-min per batch of 2 scenes (3 contacts, two variants, 64 particles: 5 min).
+On a 2-core CPU: the loop source plans 24 scenes per domain a minute or two per batch; the
+variants then take ~2 s per contact for the filter, ~0.2 s for the posterior.
 """
 
 from __future__ import annotations
@@ -50,96 +52,213 @@ import numpy as np
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax.contact import link_estimator as le
-from blindjax.contact.cpf import (
-    N_LINKS,
-    CPFConfig,
-    CPFLocalizer,
-    candidate_samples,
-    friction_cone_cost,
-    motion_direction,
-)
-from blindjax.sim import MjxBackend
+from blindjax.contact import synthetic as synth
+from blindjax.contact.cpf import CPFConfig, CPFLocalizer
+from blindjax.contact.oracle import OracleLocalizer
+from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
+from blindjax.loop import Loop, LoopConfig, task_of
+from blindjax.planning.chs import CHS
+from blindjax.planning.search import SearchSettings
+from blindjax.sim import GeometricBackend, MjxBackend
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
-from blindjax.world import VoxelGrid
+from blindjax.world import VoxelGrid, certified_free, swept_margin
+from blindjax.world import scenes as scene_lib
 from experiments.bench import device_name
 
 OUT = Path("results/contact_eval")
 REFINEMENTS = ("admissible", "unexplored", "link_estimator")
-VARIANTS = {"all": REFINEMENTS, "none": (), **{f"{r} only": (r,) for r in REFINEMENTS}}
-"""Variant name -> the refinements it switches on."""
+VARIANTS = {"none": (), **{f"{r} only": (r,) for r in REFINEMENTS},
+            "admissible+unexplored": REFINEMENTS[:2], "all": REFINEMENTS}
+"""Variant name -> the refinements it switches on ("admissible+unexplored": all but the link
+estimator, the posterior's default)."""
+ESTIMATORS = ("cpf", "posterior")
 SYNTHETIC_GRID = VoxelGrid.create((-1.5, -1.5, -1.2), (150, 150, 130), 0.02)
 """The arm's reach (1.3 m) around the base at the domains' 2 cm voxels."""
-SWEEP_RAD = np.linspace(0.05, 0.5, 10)
-CLEAR_M = 0.03
+APPROACH_EDGES, APPROACH_RAD = 3, 0.1
+BACK_RAD = (0.0, 0.1)
+"""How much further back than the first meeting the stopped edge began (rad): a fraction of
+the loop's lattice steps (0.02-0.3 rad)."""
+OBSTACLE_M = 0.02
+LOOP_SEARCH = SearchSettings(pop_batch=64, capacity=2 ** 17, max_expansions=40_000)
+"""The loop source's first plans: a deterministic budget, so the contacts are the same on any
+machine (a plan that spends it is skipped: no execution, no contact)."""
 
 
 def slug(name: str) -> str:
     return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")[:40]
 
 
-def variant_config(base: CPFConfig, refinements) -> CPFConfig:
+def variant_config(base, refinements):
     return dataclasses.replace(base, **{r: r in refinements for r in REFINEMENTS})
 
 
-# ---------------------------------------------------------------------------------------------
-# Synthetic contacts as execution records
-
-
-def swept_known_free(robot, grid: VoxelGrid, q, qd, point) -> jax.Array:
-    """(X, Y, Z) bool: voxels holding a surface sample at q − d q̇/‖q̇‖, d ∈ SWEEP_RAD, less
-    those within CLEAR_M of the contact point (one contact; vmap it)."""
-    back = q[None, :] - jnp.asarray(SWEEP_RAD, q.dtype)[:, None] * (qd / jnp.linalg.norm(qd))
-    pts = jax.vmap(lambda x: robot_lib.surface_points(robot, x)[0])(back).reshape(-1, 3)
-    flat = grid.flat_index(grid.world_to_index(pts))  # grid.size outside
-    free = jnp.zeros(grid.size + 1, bool).at[flat].set(True)[:-1].reshape(grid.shape)
-    near = jnp.sum(jnp.square(grid.centers() - point), axis=-1) <= CLEAR_M ** 2
-    return free & ~near
-
-
-def synthetic_executions(robot, data: le.SyntheticContacts, grid: VoxelGrid) -> Execution:
-    """`Execution` records (B leading) of synthetic contacts: the window as the signals, q and
-    q̇ held over it, the swept known free as `free`, the truth filled in."""
+def executions(robot, data: synth.SyntheticContacts, q_end, free, point=None,
+               link=None) -> Execution:
+    """`Execution` records (B leading) of contacts with synthesized residuals: the window as
+    the signals, q and q̇ held over it, `free` the known free space, the truth from `data`
+    (or point / link where given)."""
     b, w = data.residual.shape[:2]
-    # the stopped edge's start: SWEEP_RAD[0] back along the motion (`cpf.motion_direction`)
-    q_end = data.q - SWEEP_RAD[0] * data.qd / jnp.linalg.norm(data.qd, axis=-1, keepdims=True)
-    free = jax.jit(jax.vmap(lambda q, qd, p: swept_known_free(robot, grid, q, qd, p)))(
-        data.q, data.qd, data.point)
     signals = JointSignals(t=jnp.broadcast_to(jnp.arange(w, dtype=jnp.float32) * 0.002, (b, w)),
                            q=jnp.repeat(data.q[:, None], w, 1), qd=jnp.repeat(data.qd[:, None], w, 1),
                            tau=jnp.zeros_like(data.residual), residual=data.residual)
+    truth_link = data.link if link is None else link
     return Execution(
         reached=jnp.zeros(b, bool), contact=jnp.ones(b, bool), n_done=jnp.zeros(b, jnp.int32),
-        failed_edge=jnp.zeros(b, jnp.int32), q_col=data.q, q_end=q_end, exec_s=jnp.zeros(b),
-        path_length=jnp.zeros(b), free=free, signals=signals,
-        truth=ExecutionTruth(contact_point=data.point, contact_link=data.link,
-                             first_link=data.link))
-
-
-def synthetic_batches(robot, n: int, seed: int, batch: int):
-    """(grid, [Execution]) for n synthetic contacts in batches (seeds apart from training's)."""
-    data = le.synthetic_contacts(robot, n, 1_000_003 + seed)
-    out = []
-    for k in range(0, n, batch):
-        part = jax.tree.map(lambda x, k=k: x[k:k + batch], data)
-        out.append(synthetic_executions(robot, part, SYNTHETIC_GRID))
-    return SYNTHETIC_GRID, out
+        failed_edge=jnp.zeros(b, jnp.int32), q_col=data.q, q_end=jnp.asarray(q_end, jnp.float32),
+        exec_s=jnp.zeros(b), path_length=jnp.zeros(b), free=jnp.asarray(free, bool),
+        signals=signals,
+        truth=ExecutionTruth(contact_point=data.point if point is None else point,
+                             contact_link=truth_link, first_link=truth_link,
+                             detection_delay_s=jnp.full(b, -1.0, jnp.float32)))
 
 
 # ---------------------------------------------------------------------------------------------
-# MJX contacts through the Executor protocol
+# Uniform links, approached through free space an obstacle leaves
 
 
-def mjx_batches(robot, n: int, seed: int, batch: int, domains: list[str], path_len: int = 8):
-    """{domain: (grid, [Execution with contact])} until n contacts are held over the domains.
+def approach_path(q, qd, back) -> np.ndarray:
+    """(APPROACH_EDGES + 2, 6): completed edges ending `back` rad before q along the motion,
+    then the stopped edge through q."""
+    u = qd / np.linalg.norm(qd)
+    q_end = q - back * u
+    steps = np.arange(APPROACH_EDGES, -1, -1) * APPROACH_RAD
+    return np.concatenate([q_end - steps[:, None] * u, (q_end + APPROACH_RAD * u)[None]])
+
+
+def _obstacle_voxels(grid: VoxelGrid, point, normal) -> np.ndarray:
+    """(K, 3) centres of the voxels of the OBSTACLE_M sphere touching `point` on its outward
+    side (the world's rasterization: centre within the radius plus half a voxel)."""
+    centre = point + OBSTACLE_M * normal
+    h = grid.voxel_size
+    lo = np.floor((centre - OBSTACLE_M - h - np.asarray(grid.origin)) / h).astype(int)
+    idx = lo + np.stack(np.meshgrid(*[np.arange(int(2 * (OBSTACLE_M + h) / h) + 2)] * 3,
+                                    indexing="ij"), -1).reshape(-1, 3)
+    occ = np.asarray(grid.origin) + (idx + 0.5) * h
+    return occ[np.linalg.norm(occ - centre, axis=-1) <= OBSTACLE_M + h / 2]
+
+
+def meets(grid: VoxelGrid, robot, qs, occ) -> np.ndarray:
+    """(N,) bool: the robot's voxel set at each configuration qs (N, 6) meets a voxel of `occ`
+    (the world's rule: |g - o| <= r + |c - g| + m, g the voxel of a sphere's centre c, o an
+    occupied voxel's centre, m the swept margin)."""
+    spheres = np.asarray(_spheres(robot, jnp.asarray(qs, jnp.float32)))  # (N, S, 4)
+    h = grid.voxel_size
+    g = np.floor((spheres[..., :3] - np.asarray(grid.origin)) / h)
+    gc = np.asarray(grid.origin) + (g + 0.5) * h
+    reach = spheres[..., 3] + np.linalg.norm(spheres[..., :3] - gc, axis=-1) + swept_margin(grid)
+    d = np.min(np.linalg.norm(gc[..., None, :] - occ, axis=-1), axis=-1)
+    return np.any(d <= reach + 1e-9, axis=-1)
+
+
+def stopped_edge_start(grid: VoxelGrid, robot, q, qd, point, normal, rng):
+    """How far back along the motion (rad) the stopped edge began, or None: the robot's voxel
+    set first meets the obstacle some b before q (the geometric backend would have stopped
+    there); the edge began a lattice step's random fraction before that, and the completed
+    edges before it must not meet the obstacle (else this approach is redrawn)."""
+    occ = _obstacle_voxels(grid, point, normal)
+    u = qd / np.linalg.norm(qd)
+    backs = np.arange(0.0, 0.5, 0.01)
+    hit = meets(grid, robot, q[None] - backs[:, None] * u, occ)
+    clear = np.flatnonzero(~hit)
+    if not len(clear):
+        return None
+    back = backs[clear[0]] + rng.uniform(*BACK_RAD)
+    path = approach_path(q, qd, back)
+    t = np.linspace(0.0, 1.0, 9)[:, None]
+    done = np.concatenate([(1 - t) * a + t * b for a, b in zip(path[:-2], path[1:-1])])
+    return None if meets(grid, robot, done, occ).any() else back
+
+
+_spheres = jax.jit(robot_lib.link_spheres)
+
+
+def uniform_batches(robot, n: int, seed: int, batch: int):
+    """(grid, [Execution]) for n uniform-link contacts in batches (seeds apart from training's)."""
+    grid = SYNTHETIC_GRID
+    rng = np.random.default_rng(seed)
+    free_fn = jax.jit(lambda path: certified_free(grid, robot, path, APPROACH_EDGES))
+    out, drawn, kept = [], 0, []
+    with tqdm(total=n, desc="uniform contacts", unit="contact") as bar:
+        while len(kept) < n:
+            data = synth.synthetic_contacts(robot, batch, 1_000_003 + seed * 7919 + drawn)
+            drawn += 1
+            for i in range(batch):
+                q, qd = np.asarray(data.q[i], np.float64), np.asarray(data.qd[i], np.float64)
+                back = stopped_edge_start(grid, robot, q, qd, np.asarray(data.point[i], np.float64),
+                                          np.asarray(data.normal[i], np.float64), rng)
+                if back is None:
+                    continue
+                path = approach_path(q, qd, back)
+                kept.append((jax.tree.map(lambda x, i=i: x[i], data), path[-2],
+                             free_fn(jnp.asarray(path, jnp.float32))))
+                bar.update(1)
+                if len(kept) == n:
+                    break
+    for k in range(0, n, batch):
+        part = kept[k:k + batch]
+        data = jax.tree.map(lambda *x: jnp.stack(x), *[p[0] for p in part])
+        out.append((grid, executions(robot, data, np.stack([p[1] for p in part]),
+                                     jnp.stack([p[2] for p in part]))))
+    return grid, out, drawn * batch
+
+
+# ---------------------------------------------------------------------------------------------
+# The loop's own contacts
+
+
+def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, preset=None):
+    """{domain: (grid, [Execution with a synthesized residual])}: the first contact of the
+    loop's first CHS plan in each of n_scenes sampled scenes (those whose plan ran into one)."""
+    out = {}
+    for d in domains:
+        dom = scene_lib.get_domain(d)
+        grid, cfg = dom.grid(), (None if preset is None else scene_lib.preset(d, preset))
+        executor = GeometricBackend(grid, robot)
+        loop = Loop(grid, robot, LoopConfig(search=LOOP_SEARCH), dom.cabinet.unknown_offset,
+                    dom.cabinet.unknown_shape, planner=CHS(grid, robot), executor=executor,
+                    localizer=OracleLocalizer(grid, robot))
+        surface = jax.jit(lambda q: robot_lib.surface_points(robot, q)[0])
+        groups = []
+        for k in tqdm(range(0, n_scenes, batch), desc=f"{d} loop contacts", unit="batch"):
+            seeds = np.arange(k, min(n_scenes, k + batch), dtype=np.uint32) + 100_000 * seed
+            scenes = scene_lib.sample_seeds(d, seeds, cfg)
+            task = task_of(scenes)
+            belief = loop.init_belief(task)
+            res = loop.plan(task, belief, np.ones(len(seeds), bool))
+            paths, n_vert = loop.paths(task, belief, res)
+            found = np.asarray(res.status) == 1  # search.FOUND
+            keys = jax.random.split(jax.random.key(int(seeds[0])), len(seeds))
+            ex = executor(paths, jnp.where(jnp.asarray(found), n_vert, 1), executor.world_of(scenes),
+                          keys)
+            hit = np.flatnonzero(np.asarray(ex.contact) & found)
+            if not len(hit):
+                continue
+            q_col = np.asarray(ex.q_col)[hit]
+            q_end = np.asarray(ex.q_end)[hit]
+            point = np.asarray(ex.truth.contact_point)[hit]
+            sample = np.array([np.argmin(np.linalg.norm(np.asarray(surface(jnp.asarray(q))) - p,
+                                                        axis=-1)) for q, p in zip(q_col, point)])
+            back = q_col - q_end
+            qd = 0.3 * back / np.maximum(np.linalg.norm(back, axis=-1, keepdims=True), 1e-9)
+            data, kept = synth.observe(robot, q_col, sample, qd, seed=int(seeds[0]))
+            idx = hit[kept]
+            groups.append((grid, executions(robot, data, q_end[kept],
+                                            np.asarray(ex.free)[idx])))
+        out[d] = groups
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# MJX contacts through the Executor protocol (on a GPU)
+
+
+def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8):
+    """{domain: [(grid, Execution with contact)]} until n contacts are held over the domains.
 
     Paths: the straight start-to-goal motion (scenes are blocked: it meets an obstacle) and,
     after the first round, the same with its inner vertices perturbed by N(0, 0.15²) rad,
     so that contacts fall on different links and points.
     """
-    from blindjax.loop import task_of
-    from blindjax.world import scenes as scene_lib
-
     out = {d: [] for d in domains}
     held, round_ = 0, 0
     rng = np.random.default_rng(seed)
@@ -179,85 +298,63 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains: list[str], path_l
 # Evaluation
 
 
-def evaluate(robot, groups, base: CPFConfig, seed: int, variants=tuple(VARIANTS)) -> dict:
-    """groups: [(grid, Execution)] -> {variant: errors (N,), on_link (N,) bool, s per batch}."""
+def localizers(estimators, variants, particles: int):
+    """{name: (class, config)} for every estimator × variant ("cpf all", "posterior none", ...)."""
+    bases = {"cpf": (CPFLocalizer, CPFConfig(n_particles=particles)),
+             "posterior": (PosteriorLocalizer, PosteriorConfig())}
+    return {f"{e} {v}": (bases[e][0], variant_config(bases[e][1], VARIANTS[v]))
+            for e in estimators for v in variants}
+
+
+def evaluate(robot, groups, estimators: dict, seed: int) -> dict:
+    """groups: [(grid, Execution)] -> {name: errors (N,), on_link (N,), link (N,), batch_s}."""
     results = {}
-    for name in variants:
-        refinements = VARIANTS[name]
-        config = variant_config(base, refinements)
-        localizers = {}
-        errs, on_link, times = [], [], []
+    for name, (cls, config) in estimators.items():
+        built = {}
+        errs, on_link, links, times = [], [], [], []
         for i, (grid, ex) in enumerate(tqdm(groups, desc=name, unit="batch", leave=False)):
-            key = id(grid)
-            if key not in localizers:
-                localizers[key] = CPFLocalizer(grid, robot, config)
+            if id(grid) not in built:
+                built[id(grid)] = cls(grid, robot, config)
             b = ex.contact.shape[0]
             keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), i), b)
             known = jnp.zeros((b,) + grid.shape, bool)  # nothing known before (free: the record's)
             t = time.perf_counter()
-            est = localizers[key](ex, known, keys)
+            est = built[id(grid)](ex, known, keys)
             jax.block_until_ready(est.point)
             times.append(time.perf_counter() - t)
             err = np.linalg.norm(np.asarray(est.point) - np.asarray(ex.truth.contact_point), axis=-1)
             errs.append(np.where(np.asarray(est.valid), err, np.inf))
             on_link.append(np.asarray(est.link) == np.asarray(ex.truth.contact_link))
+            links.append(np.asarray(ex.truth.contact_link))
         results[name] = dict(errors=np.concatenate(errs), on_link=np.concatenate(on_link),
-                             batch_s=times)
+                             link=np.concatenate(links), batch_s=times)
     return results
 
 
-def exhaustive_points(robot, grid, ex: Execution, config: CPFConfig, estimator) -> jax.Array:
-    """(B, 3) the maximum-likelihood surface sample of each contact over every candidate the
-    config's refinements allow: argmin ℓ − 2 log w_link (the filter's target, found by brute
-    force; the reference the CPF is measured against)."""
-    n = robot.surface_link.shape[0]
-
-    def one(q, qd, residual, known_free):
-        pts, normals = robot_lib.surface_points(robot, q)
-        weights = (jnp.ones(N_LINKS, jnp.float32) if estimator is None
-                   else estimator.link_weights(residual, q, config.link_estimator_floor))
-        allowed = candidate_samples(robot, q, qd, known_free, grid, weights, normals, pts, config)
-        r = jnp.mean(residual[-config.residual_samples:], axis=0)  # as the filter reads it
-        cost = friction_cone_cost(robot, q, jnp.arange(n), normals, r, config)
-        cost = cost - 2.0 * jnp.log(weights[robot.surface_link])
-        return pts[jnp.argmin(jnp.where(allowed, cost, jnp.inf))]
-
-    return jax.jit(jax.vmap(one))(ex.signals.q[:, -1], motion_direction(ex),
-                                  ex.signals.residual, ex.free)
-
-
-def evaluate_exhaustive(robot, groups, base: CPFConfig, variants) -> dict:
-    """{"exhaustive <variant>": errors, on_link} for the variants given (brute force)."""
-    results = {}
-    for name in variants:
-        config = variant_config(base, VARIANTS[name])
-        estimator = le.load(config.link_estimator_checkpoint or None) \
-            if config.link_estimator else None
-        errs = []
-        for grid, ex in tqdm(groups, desc=f"exhaustive {name}", unit="batch", leave=False):
-            p = exhaustive_points(robot, grid, ex, config, estimator)
-            errs.append(np.linalg.norm(np.asarray(p) - np.asarray(ex.truth.contact_point), axis=-1))
-        results[f"exhaustive {name}"] = dict(errors=np.concatenate(errs), on_link=None,
-                                             batch_s=[])
-    return results
+def _stats(e, on_link) -> dict:
+    return dict(n=int(len(e)), within_4cm=float(np.mean(e < 0.04)),
+                within_2cm=float(np.mean(e < 0.02)), median_error_m=float(np.median(e)),
+                on_true_link=float(np.mean(on_link)), invalid=int(np.sum(~np.isfinite(e))))
 
 
 def summarize(results: dict) -> dict:
+    """{name: stats overall, per_link {1..6: stats}, s_per_batch_warm}, and each estimator's
+    gain in points within 4 cm of all refinements over none."""
     table = {}
     for name, r in results.items():
-        e = r["errors"]
-        table[name] = dict(
-            refinements=list(VARIANTS[name.removeprefix("exhaustive ")]), n=int(len(e)),
-            within_4cm=float(np.mean(e < 0.04)), within_2cm=float(np.mean(e < 0.02)),
-            median_error_m=float(np.median(e)),
-            on_true_link=None if r["on_link"] is None else float(np.mean(r["on_link"])),
-            invalid=int(np.sum(~np.isfinite(e))),
-            # the first batch includes compilation
-            s_per_batch_warm=float(np.median(r["batch_s"][1:])) if len(r["batch_s"]) > 1 else None)
-    if "all" in table and "none" in table:
-        table["gain_points"] = round(
-            100 * (table["all"]["within_4cm"] - table["none"]["within_4cm"]), 1)
-    return table
+        row = _stats(r["errors"], r["on_link"])
+        row["per_link"] = {str(k): _stats(r["errors"][r["link"] == k], r["on_link"][r["link"] == k])
+                           for k in range(1, 7) if np.any(r["link"] == k)}
+        # the first batch includes compilation
+        row["s_per_batch_warm"] = float(np.median(r["batch_s"][1:])) if len(r["batch_s"]) > 1 \
+            else None
+        table[name] = row
+    gains = {}
+    for e in ESTIMATORS:
+        if f"{e} all" in table and f"{e} none" in table:
+            gains[e] = round(100 * (table[f"{e} all"]["within_4cm"]
+                                    - table[f"{e} none"]["within_4cm"]), 1)
+    return {"variants": table, "gain_points": gains}
 
 
 def figure(results: dict, table: dict, path: Path, title: str) -> None:
@@ -266,21 +363,21 @@ def figure(results: dict, table: dict, path: Path, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4))
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.2))
     for name, r in results.items():
         e = np.sort(np.minimum(r["errors"], 1.0)) * 100
         ax1.plot(e, np.arange(1, len(e) + 1) / len(e), label=name,
-                 ls="--" if name.startswith("exhaustive") else "-")
+                 ls="--" if name.startswith("cpf") else "-")
     ax1.axvline(4, color="k", ls=":", lw=1)
     ax1.set(xlim=(0, 30), xlabel="localization error (cm)", ylabel="fraction of contacts",
             title="error CDF")
-    ax1.legend()
+    ax1.legend(fontsize=7)
     names = list(results)
-    ax2.bar(names, [100 * table[n]["within_4cm"] for n in names],
-            color=["tab:gray" if n.startswith("exhaustive") else "tab:blue" for n in names])
+    ax2.bar(names, [100 * table["variants"][n]["within_4cm"] for n in names],
+            color=["tab:gray" if n.startswith("cpf") else "tab:blue" for n in names])
     ax2.axhline(73, color="tab:red", ls="--", lw=1, label="paper, real UR10e (73 %)")
     ax2.set(ylabel="% within 4 cm", ylim=(0, 100), title="within 4 cm")
-    ax2.tick_params(axis="x", rotation=25)
+    ax2.tick_params(axis="x", rotation=60, labelsize=7)
     ax2.legend(loc="upper right")
     fig.suptitle(title)
     fig.tight_layout()
@@ -288,82 +385,107 @@ def figure(results: dict, table: dict, path: Path, title: str) -> None:
     plt.close(fig)
 
 
-def run(source: str = "synthetic", contacts: int = 200, seed: int = 0, batch: int = 25,
+def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 25,
         particles: int = 250, domains: tuple[str, ...] = ("pipes", "shelf"), out: Path = OUT,
-        make_figure: bool = True, variants: tuple[str, ...] = tuple(VARIANTS)) -> dict:
+        make_figure: bool = True, variants: tuple[str, ...] = tuple(VARIANTS),
+        estimators: tuple[str, ...] = ESTIMATORS, preset: str | None = None) -> dict:
+    """Evaluate every estimator × variant on one source's contacts; write and return the record.
+    For the loop source `contacts` is the number of scenes per domain."""
     t0 = time.perf_counter()
     robot = robot_lib.ur10e()
-    if source == "synthetic":
-        grid, exs = synthetic_batches(robot, contacts, seed, batch)
-        groups = [(grid, ex) for ex in exs]
-        per_domain = detection_delay = None
+    extra = {}
+    if source == "uniform":
+        _, groups, drawn = uniform_batches(robot, contacts, seed, batch)
+        by_domain = None
+        extra["drawn"] = drawn
+    elif source == "loop":
+        by_domain = loop_batches(robot, contacts, seed, batch, domains, preset)
+        groups = None
     elif source == "mjx":
         by_domain = mjx_batches(robot, contacts, seed, batch, list(domains))
-        groups = [g for d in domains for g in by_domain[d]]
-        per_domain = {d: int(sum(ex.contact.shape[0] for _, ex in by_domain[d])) for d in domains}
-        detection_delay = None  # first true touch to detection (s), from the record's truth
-        delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
-                                for _, ex in groups])
-        delay = delay[delay >= 0]
-        if len(delay):
-            detection_delay = dict(median=float(np.median(delay)),
-                                   p90=float(np.percentile(delay, 90)), n=int(len(delay)))
+        groups = None
     else:
-        raise ValueError(f"--source must be synthetic or mjx, got {source!r}")
-    base = CPFConfig(n_particles=particles)
-    results = evaluate(robot, groups, base, seed, variants)
-    results.update(evaluate_exhaustive(robot, groups, base, [v for v in ("none", "all")
-                                                             if v in variants]))
-    table = summarize(results)
-    record = dict(source=source, contacts=int(sum(ex.contact.shape[0] for _, ex in groups)),
-                  contacts_per_domain=per_domain, detection_delay_s=detection_delay,
-                  seed=seed, batch=batch,
-                  cpf={k: v for k, v in dataclasses.asdict(base).items()
-                       if k not in REFINEMENTS},
-                  variants=table, goal=dict(within_4cm=0.73, gain_points=15),
-                  wall_s=round(time.perf_counter() - t0, 1), device=device_name(),
-                  jax=jax.__version__, date=time.strftime("%Y-%m-%d %H:%M:%S"))
+        raise ValueError(f"--source must be loop, uniform or mjx, got {source!r}")
+    built = localizers(estimators, variants, particles)
+    if by_domain is None:
+        results = {"all": evaluate(robot, groups, built, seed)}
+    else:
+        results = {d: evaluate(robot, by_domain[d], built, seed) for d in domains
+                   if by_domain[d]}
+    tables = {k: summarize(r) for k, r in results.items()}
+    n = {k: tables[k]["variants"][next(iter(built))]["n"] for k in tables}
+    if source == "mjx":
+        delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
+                                for d in by_domain for _, ex in by_domain[d]])
+        delay = delay[delay >= 0]
+        extra["detection_delay_s"] = None if not len(delay) else dict(
+            median=float(np.median(delay)), p90=float(np.percentile(delay, 90)), n=int(len(delay)))
+    record = dict(
+        source=source, contacts=n, seed=seed, batch=batch, preset=preset,
+        noise_model=dict(
+            posterior_residual_std=list(PosteriorConfig().residual_std),
+            posterior_fit="RMS per joint of the observer's free-motion residual "
+                          "(contact.synthetic.free_motion_windows): model-error bias and "
+                          "filtered sensor noise",
+            cpf_residual_std=list(CPFConfig().residual_std),
+            cpf_assumed="the sensor noise (robot.params.TORQUE_NOISE_NM)"),
+        settings={name: {k: v for k, v in dataclasses.asdict(cfg).items()}
+                  for name, (_, cfg) in built.items()},
+        results=tables, goal=dict(loop_within_4cm=0.90, uniform_within_4cm=0.73, gain_points=10),
+        wall_s=round(time.perf_counter() - t0, 1), device=device_name(), jax=jax.__version__,
+        date=time.strftime("%Y-%m-%d %H:%M:%S"), **extra)
     out.mkdir(parents=True, exist_ok=True)
-    where = "" if source == "synthetic" else "_" + "-".join(domains)
+    where = "" if source == "uniform" else "_" + "-".join(domains)
     stem = f"{source}{where}_{slug(device_name())}"
     (out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
     if make_figure:
-        figure(results, table, out / f"{stem}.png",
-               f"CPF on {record['contacts']} {source} contacts ({device_name()})")
-    print(f"{record['contacts']} {source} contacts, {particles} particles "
-          f"({record['wall_s']} s, {device_name()})")
-    print(f"{'variant':<22}{'<4 cm':>8}{'<2 cm':>8}{'median':>10}{'link':>8}")
-    for name in results:
-        r = table[name]
-        link = "" if r["on_true_link"] is None else f"{100 * r['on_true_link']:>7.1f}%"
-        print(f"{name:<22}{100 * r['within_4cm']:>7.1f}%{100 * r['within_2cm']:>7.1f}%"
-              f"{100 * r['median_error_m']:>8.1f}cm{link}")
-    print(f"refinements add {table.get('gain_points')} points within 4 cm -> {out / stem}.json")
+        for k, r in results.items():
+            suffix = "" if k == "all" else f"_{k}"
+            figure(r, tables[k], out / f"{stem}{suffix}.png",
+                   f"{n[k]} {source} contacts{'' if k == 'all' else ' (' + k + ')'} "
+                   f"({device_name()})")
+    print(f"{source} contacts {n} ({record['wall_s']} s, {device_name()})")
+    for k, t in tables.items():
+        print(f"-- {k}")
+        print(f"{'variant':<30}{'<4 cm':>8}{'<2 cm':>8}{'median':>10}{'link':>8}")
+        for name, row in t["variants"].items():
+            print(f"{name:<30}{100 * row['within_4cm']:>7.1f}%{100 * row['within_2cm']:>7.1f}%"
+                  f"{100 * row['median_error_m']:>8.1f}cm{100 * row['on_true_link']:>7.1f}%")
+        print(f"refinements add (points within 4 cm): {t['gain_points']}")
+    print(f"-> {out / stem}.json")
     return record
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--source", choices=("synthetic", "mjx"), default="synthetic")
-    ap.add_argument("--contacts", type=int, default=200)
+    ap.add_argument("--source", choices=("loop", "uniform", "mjx"), default="loop")
+    ap.add_argument("--contacts", type=int, default=200,
+                    help="contacts (uniform, mjx) or scenes per domain (loop)")
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--batch", type=int, default=25, help="contacts (synthetic) or scenes (mjx) "
-                    "per batch")
+    ap.add_argument("--batch", type=int, default=25, help="contacts (uniform) or scenes per batch")
     ap.add_argument("--particles", type=int, default=250)
     ap.add_argument("--domains", default="pipes,shelf")
+    ap.add_argument("--preset", default=None, help="the domains' settings preset (default: theirs)")
     ap.add_argument("--out", default=str(OUT))
     ap.add_argument("--no-figure", action="store_true")
     ap.add_argument("--variants", default=",".join(VARIANTS),
                     help=f"comma-separated subset of: {', '.join(VARIANTS)}")
+    ap.add_argument("--estimators", default=",".join(ESTIMATORS),
+                    help=f"comma-separated subset of: {', '.join(ESTIMATORS)}")
     args = ap.parse_args(argv)
     if args.contacts < 1 or args.batch < 1 or args.particles < 1:
         ap.error("--contacts, --batch and --particles must be >= 1")
     variants = tuple(args.variants.split(","))
-    unknown = [v for v in variants if v not in VARIANTS]
-    if unknown:
-        ap.error(f"unknown variant {unknown[0]!r}; known: {', '.join(VARIANTS)}")
+    for v in variants:
+        if v not in VARIANTS:
+            ap.error(f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
+    estimators = tuple(args.estimators.split(","))
+    for e in estimators:
+        if e not in ESTIMATORS:
+            ap.error(f"unknown estimator {e!r}; known: {', '.join(ESTIMATORS)}")
     run(args.source, args.contacts, args.seed, args.batch, args.particles,
-        tuple(args.domains.split(",")), Path(args.out), not args.no_figure, variants)
+        tuple(args.domains.split(",")), Path(args.out), not args.no_figure, variants, estimators,
+        args.preset)
 
 
 if __name__ == "__main__":

@@ -3,7 +3,7 @@
     python -m experiments.train_link_estimator [--train 40000 --test 3000 --steps 8000]
         [--out results/checkpoints/link_estimator] [--use-q]
 
-The contacts come from `blindjax.contact.link_estimator.synthetic_contacts` (its docstring
+The contacts come from `blindjax.contact.synthetic.synthetic_contacts` (its docstring
 says how and why synthetic); training seeds and held-out seeds differ. Writes the orbax
 checkpoint, config.json and metrics.json (held-out accuracy overall and per link, the
 settings, the time) under --out. About a minute on a 2-core CPU.
@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 import blindjax.robot as robot_lib
 from blindjax.contact import link_estimator as le
+from blindjax.contact import synthetic as synth
 
 
 def main(argv=None):
@@ -33,10 +34,10 @@ def main(argv=None):
 
     t0 = time.perf_counter()
     robot = robot_lib.ur10e()
-    synth = le.SyntheticConfig(window=args.window)
+    contacts = synth.SyntheticConfig(window=args.window)
     config = le.LinkEstimatorConfig(window=args.window, use_q=args.use_q)
-    train = le.synthetic_contacts(robot, args.train, 2 * args.seed, synth)
-    test = le.synthetic_contacts(robot, args.test, 2 * args.seed + 1, synth)
+    train = synth.synthetic_contacts(robot, args.train, 2 * args.seed, contacts)
+    test = synth.synthetic_contacts(robot, args.test, 2 * args.seed + 1, contacts)
     t_data = time.perf_counter() - t0
     with tqdm(total=args.steps, desc="link estimator", unit="step") as bar:
         def progress(step, loss):
@@ -47,9 +48,9 @@ def main(argv=None):
     metrics = le.accuracy(le.LinkEstimator(model, config), test)
     metrics.update(n_train=args.train, steps=args.steps, seed=args.seed, data_s=round(t_data, 1),
                    total_s=round(time.perf_counter() - t0, 1),
-                   synthetic=dict(window=synth.window, force_n=synth.force_n,
-                                  rise_s=synth.rise_s, reaction_s=synth.reaction_s,
-                                  mu=synth.mu, model_error=synth.model_error),
+                   synthetic=dict(window=contacts.window, force_n=contacts.force_n,
+                                  rise_s=contacts.rise_s, reaction_s=contacts.reaction_s,
+                                  mu=contacts.mu, model_error=contacts.model_error),
                    date=time.strftime("%Y-%m-%d %H:%M:%S"))
     path = le.save(args.out, model, config, metrics)
     per_link = ", ".join(f"{k}: {v:.2f}" for k, v in metrics["per_link"].items())

@@ -179,18 +179,27 @@ def friction_cone_cost(robot: robot_lib.Robot, q, sample, normals, residual,
     return cost
 
 
+def refinement_masks(robot, q, qd, known_free, grid, normals, points):
+    """(moving_in (P,), unexplored (P,)) bool: the samples that move into the contact,
+    ⟨n(x), ẋ(q, q̇)⟩ > 0 (all where qd is None), and those whose voxel is not known free (all
+    where known_free is None)."""
+    n = points.shape[0]
+    moving_in = jnp.ones(n, bool) if qd is None else \
+        dot_last(normals, surface_velocities(robot, q, qd)) > 0
+    if known_free is None:
+        return moving_in, jnp.ones(n, bool)
+    flat = grid.flat_index(grid.world_to_index(points))  # `grid.size` outside the grid
+    free = jnp.concatenate([jnp.reshape(known_free, (-1,)).astype(bool), jnp.zeros(1, bool)])
+    return moving_in, ~free[flat]
+
+
 def candidate_samples(robot, q, qd, known_free, grid, link_weights, normals, points,
                       config: CPFConfig) -> jax.Array:
     """(P,) bool: the surface samples the refinements allow."""
-    allowed = link_weights[robot.surface_link] > 0
-    if config.admissible:
-        moving_in = dot_last(normals, surface_velocities(robot, q, qd)) > 0
-        allowed = allowed & moving_in
-    if config.unexplored:
-        flat = grid.flat_index(grid.world_to_index(points))  # `grid.size` outside the grid
-        free = jnp.concatenate([jnp.reshape(known_free, (-1,)).astype(bool), jnp.zeros(1, bool)])
-        allowed = allowed & ~free[flat]
-    return allowed
+    moving_in, unexplored = refinement_masks(robot, q, qd if config.admissible else None,
+                                             known_free if config.unexplored else None, grid,
+                                             normals, points)
+    return (link_weights[robot.surface_link] > 0) & moving_in & unexplored
 
 
 def systematic_resample(key, log_w, n: int) -> jax.Array:
@@ -434,5 +443,6 @@ class CPFLocalizer:
 
 
 __all__ = ["CPFConfig", "CPFLocalizer", "ESTIMATES", "NO_SIGNALS", "candidate_samples",
+           "refinement_masks",
            "cluster_estimate", "filter_estimate", "heaviest_cluster", "motion_direction", "friction_cone_cost", "link_lower_bound", "nearest_sample",
            "particle_filter", "surface_velocities", "systematic_resample"]

@@ -1,4 +1,4 @@
-"""The learned link estimator (the paper's third CPF refinement) and its synthetic contacts.
+"""The learned link estimator (the paper's third CPF refinement).
 
 A small MLP reads the residual window ending at the stop, (W, 6) external torques, and predicts
 the contacted link 1..6; `link_weights` turns its probabilities into the particle filter's
@@ -20,18 +20,11 @@ baseline, i.e. the model-error bias, which the net can subtract; a settled one d
 backend window reaching back before the onset would give it that. Held-out accuracy per link:
 `results/checkpoints/link_estimator/metrics.json`.
 
-Training data (`synthetic_contacts`): a random configuration, a random surface sample of a
-link drawn uniformly from 1..6, a force of 10–60 N in its friction cone, rising linearly
-over 0–30 ms and then held, τ_ext = Jᵀf; each joint's residual follows the momentum
-observer's discrete response r_{k+1} = r_k + K dt (τ_ext + ε_k + b − r_k) with its gains
-(`ObserverConfig`), white sensor noise ε (0.5 Nm on J1–J3, 0.13 Nm on J4–J6) and a constant
-model-error bias b ~ N(0, (m/3)²), m = [3.2, 3.9, 1.7, 0.6, 0.4, 0.3] Nm the largest |r|
-the observer measured in free motion under the MJX backend's default model error. Contacts
-the observer would not detect within 0.3 s are dropped; the window ends 0–350 ms after the
-detection: early, during the rise (a stop that reacts at once), to late, settled (the MJX
-backend's window ends its 0.3 s stop after the detection, `MjxConfig.stop_s`). The arm is
-held at q during the window (at the planner's cautious speed it moves < 0.02 rad in 64 ms). Synthetic, not MJX: the MJX backend was being
-written while this was trained; its contacts can replace these through the same features.
+Training data: `contact.synthetic.synthetic_contacts` (a random configuration, a random
+surface sample of a link drawn uniformly from 1..6, a held force in its friction cone, the
+observer's response with sensor noise and model-error bias; that module's docstring). Synthetic,
+not MJX: the MJX backend was being written while this was trained; its contacts can replace
+these through the same features.
 """
 
 from __future__ import annotations
@@ -43,20 +36,17 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from flax import nnx, struct
+from flax import nnx
 
-import blindjax.robot as robot_lib
 from blindjax import resources
-from blindjax.contact.nnls import cone_rays
+from blindjax.contact.synthetic import SyntheticContacts
 from blindjax.errors import config_error
 from blindjax.robot import params
-from blindjax.robot.observer import ObserverConfig
 
 N_CLASSES = 6  # links 1..6 (the base, link 0, cannot be seen by the joints)
 REPO = resources.SOURCE_ROOT
 SHIPPED = str(resources.checkpoint_dir() / "link_estimator")
 SENSOR_STD = params.TORQUE_NOISE_NM
-FREE_MOTION_RESIDUAL = (3.2, 3.9, 1.7, 0.6, 0.4, 0.3)  # observer.py, max |r| under model error
 
 
 @dataclasses.dataclass(frozen=True)
@@ -196,142 +186,6 @@ def load(path: str | Path | None = None) -> LinkEstimator:
 # Synthetic contacts
 
 
-@dataclasses.dataclass(frozen=True)
-class SyntheticConfig:
-    """Synthetic contacts (module docstring). window: samples per residual window. force_n:
-    (low, high) force magnitude (N). rise_s: (low, high) force rise time. reaction_s: (low,
-    high) time from detection to the window's end. mu: friction coefficient of the cone the
-    force is drawn in. model_error: scale of the bias b (0 = none, 1 = the default).
-    sensor_std: (6,) white torque noise (Nm). speed: joint-space speed (rad/s) of q̇.
-    max_s: contacts not detected this long after the onset are dropped."""
-
-    window: int = 32
-    force_n: tuple[float, float] = (10.0, 60.0)
-    rise_s: tuple[float, float] = (0.0, 0.03)
-    reaction_s: tuple[float, float] = (0.0, 0.35)
-    mu: float = 0.4
-    model_error: float = 1.0
-    sensor_std: tuple[float, ...] = SENSOR_STD
-    speed: float = 0.3
-    max_s: float = 0.3
-
-    def __post_init__(self):
-        if not (isinstance(self.window, int) and self.window >= 1):
-            raise config_error("window", self.window, "an int >= 1")
-        for name in ("force_n", "rise_s", "reaction_s"):
-            lo, hi = getattr(self, name)
-            if not 0 <= lo <= hi:
-                raise config_error(name, getattr(self, name), "(low, high) with 0 <= low <= high")
-        if not self.model_error >= 0 or not self.mu >= 0 or not self.speed > 0:
-            raise config_error("model_error/mu/speed", (self.model_error, self.mu, self.speed),
-                               ">= 0, >= 0, > 0")
-
-
-@struct.dataclass(frozen=True)
-class SyntheticContacts:
-    """N contacts: q, qd (N, 6) at the stop; residual (N, W, 6) the observer's window; link
-    (N,) int32 1..6; sample (N,) int32 surface-sample index; point, normal (N, 3) world;
-    force (N, 3) the held force on the robot (N, world); since_onset (N,) seconds from the
-    onset to the window's last sample."""
-
-    q: jax.Array
-    qd: jax.Array
-    residual: jax.Array
-    link: jax.Array
-    sample: jax.Array
-    point: jax.Array
-    normal: jax.Array
-    force: jax.Array
-    since_onset: jax.Array
-
-
-def link_of_sample(robot, sample) -> np.ndarray:
-    return np.asarray(robot.surface_link)[sample]
-
-
-def _rigid(robot, q, sample, rng, config):
-    """Per contact: points, normals (N, 3), τ_ext direction per newton (N, 6), q̇ (N, 6)."""
-    n = q.shape[0]
-    frames = np.asarray(jax.jit(robot_lib.link_frames)(robot, q))[np.arange(n), link_of_sample(
-        robot, sample)]  # (N, 4, 4) the contacted link's frame
-    point = np.einsum("nij,nj->ni", frames[:, :3, :3],
-                      np.asarray(robot.surface_local)[sample]) + frames[:, :3, 3]
-    normal = np.einsum("nij,nj->ni", frames[:, :3, :3], np.asarray(robot.surface_normal)[sample])
-    jac = np.asarray(jax.vmap(robot_lib.point_jacobian, in_axes=(None, 0, 0, 0))(
-        robot, q, robot.surface_link[sample], robot.surface_local[sample]))[:, :3]  # (N, 3, 6)
-    # A unit force in the friction cone: a random convex combination of the pyramid's rays.
-    rays = np.asarray(cone_rays(jnp.asarray(normal), config.mu, 4))  # (N, 4, 3)
-    mix = rng.dirichlet(np.ones(4), n)
-    direction = np.einsum("nk,nkc->nc", mix, rays)
-    direction /= np.linalg.norm(direction, axis=-1, keepdims=True)
-    torque = np.einsum("nij,ni->nj", jac, direction)
-    # q̇ such that the contact point moves into the obstacle (⟨n, ẋ⟩ > 0).
-    qd = rng.normal(size=(n, 6))
-    qd *= config.speed / np.linalg.norm(qd, axis=-1, keepdims=True)
-    qd *= np.sign(np.einsum("nc,nc->n", normal, np.einsum("nij,nj->ni", jac, qd)))[:, None]
-    return point, normal, direction, torque, qd
-
-
-def synthetic_contacts(robot: robot_lib.Robot, n: int, seed: int,
-                       config: SyntheticConfig | None = None,
-                       observer: ObserverConfig | None = None) -> SyntheticContacts:
-    """n detected synthetic contacts (module docstring), deterministic in seed; config None =
-    `SyntheticConfig()`, observer None = `ObserverConfig()` (its gains, dt and thresholds)."""
-    config = SyntheticConfig() if config is None else config
-    observer = ObserverConfig() if observer is None else observer
-    rng = np.random.default_rng(seed)
-    link_of = np.asarray(robot.surface_link)
-    by_link = [np.flatnonzero(link_of == k) for k in range(1, 7)]
-    dt, gain = observer.dt, np.asarray(observer.gain)
-    thr = np.asarray(observer.threshold)
-    steps = int(round(config.max_s / dt))
-    extra = np.asarray(config.reaction_s) / dt
-    kept, total = [], 0
-    while total < n:
-        m = min(2 * (n - total) + 16, 4096)  # (m, ~360, 6) float64 per round: <= 70 MB
-        q = rng.uniform(np.asarray(robot.q_min), np.asarray(robot.q_max), (m, 6))
-        link = rng.integers(1, 7, m)
-        sample = np.array([rng.choice(by_link[k - 1]) for k in link])
-        point, normal, direction, torque, qd = _rigid(robot, q.astype(np.float32), sample, rng, config)
-        force = rng.uniform(*config.force_n, m)
-        rise = rng.uniform(*config.rise_s, m)
-        bias = config.model_error * rng.normal(size=(m, 6)) * np.asarray(FREE_MOTION_RESIDUAL) / 3
-        end_extra = np.round(rng.uniform(*extra, m)).astype(int)
-        horizon = steps + int(np.ceil(extra[1])) + 1
-        lead = config.window  # samples of residual before the onset (noise and bias only)
-        t = (np.arange(horizon + lead) - lead) * dt
-        # sample k holds the force over [t_k, t_k + dt): full from t = 0 when rise = 0
-        ramp = np.clip((t[None, :] + dt) / np.maximum(rise[:, None], dt), 0.0, 1.0) \
-            * (t[None, :] >= 0)
-        tau = force[:, None, None] * ramp[..., None] * torque[:, None, :]  # (m, T, 6)
-        tau += bias[:, None, :]
-        tau += rng.normal(size=tau.shape) * np.asarray(config.sensor_std)
-        # The observer's response, starting settled on the bias (it ran long before the onset).
-        r = np.empty_like(tau)
-        state = bias.copy()
-        for k in range(tau.shape[1]):
-            r[:, k] = state
-            state = state + gain * dt * (tau[:, k] - state)
-        fired = np.abs(r[:, lead:lead + steps]) > thr
-        detected = fired.any(axis=(1, 2))
-        first = lead + np.argmax(fired.any(axis=2), axis=1)
-        end = first + end_extra  # the window's last sample
-        ok = np.flatnonzero(detected)
-        windows = np.stack([r[i, end[i] - config.window + 1:end[i] + 1] for i in ok]) \
-            if len(ok) else np.zeros((0, config.window, 6))
-        kept.append((q[ok], qd[ok], windows, link[ok], sample[ok], point[ok], normal[ok],
-                     force[ok, None] * direction[ok], (end[ok] - lead) * dt))
-        total += len(ok)
-    parts = [np.concatenate(x)[:n] for x in zip(*kept)]
-    q, qd, windows, link, sample, point, normal, force, since = parts
-    f32 = np.float32
-    return SyntheticContacts(q=jnp.asarray(q, f32), qd=jnp.asarray(qd, f32),
-                             residual=jnp.asarray(windows, f32),
-                             link=jnp.asarray(link, jnp.int32), sample=jnp.asarray(sample, jnp.int32),
-                             point=jnp.asarray(point, f32), normal=jnp.asarray(normal, f32),
-                             force=jnp.asarray(force, f32), since_onset=jnp.asarray(since, f32))
-
-
 # ---------------------------------------------------------------------------------------------
 # Training
 
@@ -377,6 +231,5 @@ def accuracy(estimator: LinkEstimator, data: SyntheticContacts) -> dict:
                 p_true=float(np.mean(p[np.arange(len(link)), link - 1])))
 
 
-__all__ = ["LinkEstimator", "LinkEstimatorConfig", "LinkMLP", "SHIPPED", "SyntheticConfig",
-           "SyntheticContacts", "accuracy", "checkpoint_path", "features", "load", "save",
-           "synthetic_contacts", "train"]
+__all__ = ["LinkEstimator", "LinkEstimatorConfig", "LinkMLP", "SHIPPED", "accuracy",
+           "checkpoint_path", "features", "load", "save", "train"]

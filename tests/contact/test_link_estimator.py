@@ -11,6 +11,7 @@ import pytest
 
 import blindjax.robot as R
 from blindjax.contact import link_estimator as le
+from blindjax.contact import synthetic as synth
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
 from blindjax.errors import ConfigError
 from blindjax.robot.observer import ObserverConfig
@@ -19,12 +20,12 @@ from blindjax.world import VoxelGrid
 
 ROBOT = R.ur10e()
 GRID = VoxelGrid.create((-1.5, -1.5, -1.0), (30, 30, 28), 0.1)
-CLEAN = le.SyntheticConfig(rise_s=(0.0, 0.0), model_error=0.0, sensor_std=(0.0,) * 6)
+CLEAN = synth.SyntheticConfig(rise_s=(0.0, 0.0), model_error=0.0, sensor_std=(0.0,) * 6)
 
 
 @pytest.fixture(scope="module")
 def clean():
-    return le.synthetic_contacts(ROBOT, 64, 3, CLEAN)
+    return synth.synthetic_contacts(ROBOT, 64, 3, CLEAN)
 
 
 def test_synthetic_contacts_sit_on_the_contacted_sample(clean):
@@ -66,7 +67,7 @@ def test_noise_free_residual_follows_the_observers_first_order_response(clean):
 
 def test_shipped_checkpoint_names_the_link_of_held_out_contacts():
     estimator = le.load()
-    data = le.synthetic_contacts(ROBOT, 600, 12345)  # seeds 0 and 1 trained and tested it
+    data = synth.synthetic_contacts(ROBOT, 600, 12345)  # seeds 0 and 1 trained and tested it
     acc = le.accuracy(estimator, data)
     majority = np.max(np.bincount(np.asarray(data.link))) / 600
     assert acc["accuracy"] >= 0.6 and acc["accuracy"] > majority + 0.3, acc
@@ -78,7 +79,7 @@ def test_shipped_checkpoint_names_the_link_of_held_out_contacts():
 
 def tiny(tmp_path):
     config = le.LinkEstimatorConfig(window=4, hidden=(8,))
-    data = le.synthetic_contacts(ROBOT, 64, 0, le.SyntheticConfig(window=4))
+    data = synth.synthetic_contacts(ROBOT, 64, 0, synth.SyntheticConfig(window=4))
     model = le.train(data, config, steps=20, batch=32)
     return le.save(tmp_path / "ckpt", model, config, {"accuracy": 0.0}), model, config, data
 
@@ -112,7 +113,7 @@ def test_missing_and_corrupt_checkpoints_name_the_file(tmp_path):
 
 @pytest.mark.slow  # ~30 s on 2 CPU cores: compiles the vmapped localizer and the filter
 def test_the_localizer_reweights_with_the_estimator_and_checks_the_window():
-    data = le.synthetic_contacts(ROBOT, 3, 99)
+    data = synth.synthetic_contacts(ROBOT, 3, 99)
     b, w = 3, data.residual.shape[1]
     config = CPFConfig(admissible=False, unexplored=False)
     localizer = CPFLocalizer(GRID, ROBOT, config)
@@ -148,7 +149,7 @@ def test_the_localizer_reweights_with_the_estimator_and_checks_the_window():
 @pytest.mark.parametrize("cls, field, value", [
     (le.LinkEstimatorConfig, "window", 0), (le.LinkEstimatorConfig, "hidden", ()),
     (le.LinkEstimatorConfig, "use_q", 1), (le.LinkEstimatorConfig, "std", (1.0,) * 5),
-    (le.SyntheticConfig, "force_n", (5.0, 1.0)), (le.SyntheticConfig, "window", 0),
+    (synth.SyntheticConfig, "force_n", (5.0, 1.0)), (synth.SyntheticConfig, "window", 0),
 ])
 def test_configs_reject_bad_settings(cls, field, value):
     with pytest.raises(ConfigError, match=f"{field}="):

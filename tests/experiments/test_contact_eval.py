@@ -1,70 +1,142 @@
-"""experiments.contact_eval: its synthetic known-free sweep against a brute-force count, the
-variants, and a tiny end-to-end run that writes its JSON and figure."""
+"""experiments.contact_eval: no ground truth reaches an estimator (its estimates do not change
+when the truth is altered, and the oracle's do, so the check can fail), the uniform source's
+known free is the completed approach's certified free space and holds none of the obstacle,
+the variants, and tiny end-to-end runs of each source that write their record and figure."""
 
 import json
 
 import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import blindjax.robot as R
-from blindjax.contact import link_estimator as le
-from blindjax.contact.cpf import CPFConfig
-from blindjax.world import VoxelGrid
+from blindjax.contact.cpf import CPFConfig, CPFLocalizer
+from blindjax.contact.oracle import OracleLocalizer
+from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
+from blindjax.world import certified_free
 from experiments import contact_eval as ce
 
 ROBOT = R.ur10e()
-SURFACE = jax.jit(R.surface_points)
 
 
-def test_swept_known_free_matches_a_brute_force_sweep():
-    grid = VoxelGrid.create((-1.5, -1.5, -1.2), (30, 30, 26), 0.1)
-    data = le.synthetic_contacts(ROBOT, 2, 4)
-    for i in range(2):
-        q, qd, point = (np.asarray(x[i], np.float64) for x in (data.q, data.qd, data.point))
-        got = np.asarray(ce.swept_known_free(ROBOT, grid, data.q[i], data.qd[i], data.point[i]))
-        want = np.zeros(grid.shape, bool)
-        origin = np.asarray(grid.origin, np.float64)
-        for d in ce.SWEEP_RAD:
-            pts = np.asarray(SURFACE(ROBOT, (q - d * qd / np.linalg.norm(qd))
-                                              .astype(np.float32))[0], np.float64)
-            idx = np.floor((pts - origin) / grid.voxel_size).astype(int)
-            inside = np.all((idx >= 0) & (idx < np.asarray(grid.shape)), axis=1)
-            want[tuple(idx[inside].T)] = True
-        centers = origin + (np.stack(np.meshgrid(*[np.arange(n) for n in grid.shape],
-                                                 indexing="ij"), -1) + 0.5) * grid.voxel_size
-        want &= np.linalg.norm(centers - point, axis=-1) > ce.CLEAR_M
-        # float32 points on a voxel face may fall either side: allow a handful of voxels
-        assert np.sum(got != want) <= 3, np.sum(got != want)
-        assert want.sum() > 50
+@pytest.fixture(scope="module")
+def uniform():
+    grid, groups, drawn = ce.uniform_batches(ROBOT, 4, 3, 4)
+    assert len(groups) == 1 and drawn >= 4
+    return groups[0]
+
+
+def _altered_truth(ex):
+    """The same execution with a false truth: every point moved 0.5 m, every link changed."""
+    t = ex.truth
+    link = jnp.where(t.contact_link == 6, 1, t.contact_link + 1)
+    return ex.replace(truth=t.replace(contact_point=t.contact_point + 0.5, contact_link=link,
+                                      first_link=link))
+
+
+def _estimates(localizer, ex, grid):
+    b = ex.contact.shape[0]
+    keys = jax.random.split(jax.random.key(0), b)
+    est = localizer(ex, jnp.zeros((b,) + grid.shape, bool), keys)
+    return np.asarray(est.point), np.asarray(est.link)
+
+
+def test_no_estimator_reads_the_truth(uniform):
+    grid, ex = uniform
+    altered = _altered_truth(ex)
+    for localizer in (PosteriorLocalizer(grid, ROBOT, PosteriorConfig()),
+                      CPFLocalizer(grid, ROBOT, ce.variant_config(CPFConfig(n_particles=16),
+                                                                  ("admissible", "unexplored")))):
+        (p0, l0), (p1, l1) = _estimates(localizer, ex, grid), _estimates(localizer, altered, grid)
+        np.testing.assert_array_equal(p0, p1)
+        np.testing.assert_array_equal(l0, l1)
+    # the check can fail: the oracle reads the truth, and its estimates move with it
+    oracle = OracleLocalizer(grid, ROBOT)
+    assert not np.allclose(_estimates(oracle, ex, grid)[0], _estimates(oracle, altered, grid)[0],
+                       atol=0.1)
+
+
+def test_uniform_known_free_is_the_approach_certified_free_and_misses_the_obstacle(uniform):
+    grid, ex = uniform
+    free = np.asarray(ex.free)
+    for i in range(ex.contact.shape[0]):
+        # rebuilt from the executed motion alone (the completed edges end at q_end along q̇)
+        qd = np.asarray(ex.signals.qd[i, -1], np.float64)
+        u = qd / np.linalg.norm(qd)
+        q_end = np.asarray(ex.q_end[i], np.float64)
+        steps = np.arange(ce.APPROACH_EDGES, -1, -1) * ce.APPROACH_RAD
+        path = np.concatenate([q_end - steps[:, None] * u, (q_end + ce.APPROACH_RAD * u)[None]])
+        want = np.asarray(certified_free(grid, ROBOT, jnp.asarray(path, jnp.float32),
+                                         ce.APPROACH_EDGES))
+        np.testing.assert_array_equal(free[i], want)
+        assert free[i].sum() > 100
+        # the obstacle the contact is with (from the truth, in the test only) is not free
+        occ = ce._obstacle_voxels(grid, np.asarray(ex.truth.contact_point[i], np.float64),
+                                  np.asarray(_normal_at(ex, i), np.float64))
+        idx = np.floor((occ - np.asarray(grid.origin)) / grid.voxel_size).astype(int)
+        assert len(idx) > 0 and not free[i][tuple(idx.T)].any()
+        # and the stop is past the end of the completed edges, moving along q̇
+        back = np.asarray(ex.q_col[i], np.float64) - q_end
+        assert np.dot(back, u) > 0 and np.allclose(back, np.dot(back, u) * u, atol=1e-4)
+
+
+def _normal_at(ex, i):
+    points, normals = R.surface_points(ROBOT, ex.q_col[i])
+    return normals[jnp.argmin(jnp.linalg.norm(points - ex.truth.contact_point[i], axis=-1))]
 
 
 def test_variants_switch_exactly_their_refinements():
-    base = CPFConfig()
     assert set(ce.VARIANTS) == {"all", "none", "admissible only", "unexplored only",
-                                "link_estimator only"}
-    for name, on in ce.VARIANTS.items():
-        config = ce.variant_config(base, on)
-        for r in ce.REFINEMENTS:
-            assert getattr(config, r) == (r in on), (name, r)
+                                "link_estimator only", "admissible+unexplored"}
+    for base in (CPFConfig(), PosteriorConfig()):
+        for name, on in ce.VARIANTS.items():
+            config = ce.variant_config(base, on)
+            for r in ce.REFINEMENTS:
+                assert getattr(config, r) == (r in on), (name, r)
 
 
-@pytest.mark.slow  # ~40 s on 2 CPU cores: two localizers compile
-def test_a_tiny_synthetic_run_writes_its_record_and_figure(tmp_path):
-    record = ce.run("synthetic", contacts=6, seed=1, batch=3, particles=32, out=tmp_path,
-                    variants=("all", "none"))
+def _check_record(tmp_path, record, source, keys):
     files = sorted(p.name for p in tmp_path.iterdir())
-    assert len(files) == 2 and files[0].endswith(".json") and files[1].endswith(".png")
-    saved = json.loads((tmp_path / files[0]).read_text())
-    assert saved["contacts"] == 6 and saved["source"] == "synthetic"
-    for name in ("all", "none"):
-        v = saved["variants"][name]
-        assert v["n"] == 6 and 0 <= v["within_2cm"] <= v["within_4cm"] <= 1
-        assert v["median_error_m"] >= 0
-    assert saved["variants"]["gain_points"] == pytest.approx(
-        100 * (saved["variants"]["all"]["within_4cm"] - saved["variants"]["none"]["within_4cm"]),
-        abs=0.05)
-    assert record["device"] == saved["device"]
-    for name in ("exhaustive none", "exhaustive all"):  # the brute-force reference rows
-        assert saved["variants"][name]["n"] == 6
+    assert any(f.endswith(".json") for f in files) and any(f.endswith(".png") for f in files)
+    saved = json.loads((tmp_path / [f for f in files if f.endswith(".json")][0]).read_text())
+    assert saved["source"] == source and saved["device"] == record["device"]
+    assert len(saved["noise_model"]["posterior_residual_std"]) == 6
+    for k in keys:
+        table = saved["results"][k]
+        for name in ("cpf none", "cpf all", "posterior none", "posterior all"):
+            v = table["variants"][name]
+            assert v["n"] == saved["contacts"][k] > 0
+            assert 0 <= v["within_2cm"] <= v["within_4cm"] <= 1 and v["median_error_m"] >= 0
+            assert sum(s["n"] for s in v["per_link"].values()) == v["n"]
+        for e in ("cpf", "posterior"):
+            assert table["gain_points"][e] == pytest.approx(100 * (
+                table["variants"][f"{e} all"]["within_4cm"]
+                - table["variants"][f"{e} none"]["within_4cm"]), abs=0.05)
+    return saved
+
+
+@pytest.mark.slow  # ~1-2 min on 2 CPU cores: the localizers compile
+def test_a_tiny_uniform_run_writes_its_record_and_figure(tmp_path):
+    record = ce.run("uniform", contacts=4, seed=1, batch=4, particles=16, out=tmp_path,
+                    variants=("none", "all"))
+    _check_record(tmp_path, record, "uniform", ["all"])
+    jax.clear_caches()
+
+
+@pytest.mark.slow  # a few minutes on 2 CPU cores: CHS plans, then the localizers compile
+def test_a_tiny_loop_run_writes_its_record_and_figure(tmp_path):
+    record = ce.run("loop", contacts=2, seed=0, batch=2, particles=16, out=tmp_path,
+                    variants=("none", "all"), domains=("pipes",))
+    _check_record(tmp_path, record, "loop", ["pipes"])
+    jax.clear_caches()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(jax.default_backend() == "cpu",
+                    reason="the mjx source steps MuJoCo-MJX: minutes per contact on a CPU")
+def test_a_tiny_mjx_run_writes_its_record_and_figure(tmp_path):
+    record = ce.run("mjx", contacts=2, seed=0, batch=4, particles=16, out=tmp_path,
+                    variants=("none", "all"), domains=("pipes",))
+    _check_record(tmp_path, record, "mjx", ["pipes"])
     jax.clear_caches()

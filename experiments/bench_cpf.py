@@ -1,14 +1,18 @@
-"""Benchmark of the contact particle filter: one update of 250 particles, and batched rates.
+"""Benchmark of the contact particle filter (one update of 250 particles, and batched rates)
+and, beside it, the exhaustive posterior (`contact=posterior`) on the same contacts.
 
     python -m experiments.bench_cpf [--batches 1,16,64 --particles 250 --iterations 15]
+        [--no-posterior]
 
 One update = weigh every particle (its friction-cone NNLS), resample, perturb and project to
 the surface. Its time is the difference between full filters of `iterations` and of 1 update
 divided by iterations − 1 (so the fixed costs, the surface points at q, the first generation
 and the estimate, drop out); both are reported. Batched: the filter vmapped over B contacts,
 particle updates/s = B × particles × iterations / time. Median of 5 calls after a warm-up;
-noise-free wrist contacts (`tests/contact`'s model). Writes results/bench/cpf_<device>.json.
-On the GPU: --batches 1,64,256,1024,4096.
+noise-free wrist contacts (`tests/contact`'s model). The posterior: one estimate scores every
+surface sample (batched NNLS) and decides by mass within 4 cm; posterior_ms is its time per
+batch of B contacts (no refinements, as the filter here). Writes
+results/bench/cpf_<device>.json. On the GPU: --batches 1,64,256,1024,4096.
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax.contact.cpf import CPFConfig, filter_estimate
+from blindjax.contact.posterior import PosteriorConfig, estimate_one
 from experiments.bench import timed, write_bench
 
 
@@ -47,17 +52,28 @@ def batched_filter(robot, config: CPFConfig):
     return jax.jit(jax.vmap(one))
 
 
+def batched_posterior(robot, config: PosteriorConfig):
+    weights = jnp.ones(7, jnp.float32)
+
+    def one(q, r):
+        return estimate_one(robot, q, None, r, None, None, weights, config).point
+
+    return jax.jit(jax.vmap(one))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--batches", default="1,16,64")
     ap.add_argument("--particles", type=int, default=250)
     ap.add_argument("--iterations", type=int, default=15)
+    ap.add_argument("--no-posterior", action="store_true")
     args = ap.parse_args(argv)
     batches = [int(b) for b in args.batches.split(",")]
     robot = robot_lib.ur10e()
     base = CPFConfig(n_particles=args.particles, iterations=args.iterations, admissible=False,
                      unexplored=False, link_estimator=False)
     one_update = dataclasses.replace(base, iterations=1)
+    posterior = PosteriorConfig(admissible=False, unexplored=False, link_estimator=False)
     q, r = wrist_contacts(robot, max(batches))
     rows = []
     for b in batches:
@@ -71,8 +87,16 @@ def main(argv=None):
                          filters_per_s=b / full))
         print(f"B={b}: filter {1e3 * full:.2f} ms, one update {1e3 * update:.3f} ms, "
               f"{b * args.particles / update:.3g} particle updates/s")
+        if not args.no_posterior:
+            post = timed(batched_posterior(robot, posterior), q[:b], r[:b])
+            rows[-1].update(posterior_ms=1e3 * post, posteriors_per_s=b / post,
+                            surface_samples=int(robot.surface_link.shape[0]))
+            print(f"B={b}: posterior {1e3 * post:.2f} ms ({b / post:.3g} estimates/s)")
     write_bench("cpf", dict(particles=args.particles, iterations=args.iterations,
                             n_rays=base.n_rays, rows=rows,
+                            posterior=None if args.no_posterior else dict(
+                                radius_m=posterior.radius_m, top_k=posterior.top_k,
+                                residual_std=list(posterior.residual_std)),
                             goal="<= 1 ms per update of 250 particles at B = 1 on one H100"))
 
 

@@ -2,7 +2,7 @@
 
     python -m experiments.contact_eval [--source loop|uniform|mjx] [--contacts 200]
         [--domains pipes,shelf] [--estimators cpf,posterior] [--particles 250] [--seed 0]
-        [--batch 25] [--out results/contact_eval]
+        [--batch 25] [--out results/contact]
 
 Every estimator variant (the particle filter, `contact=cpf`, and the exhaustive posterior,
 `contact=posterior`; each with no refinement, each refinement alone, and all three) runs on the
@@ -11,7 +11,7 @@ paper's measure: 73 % on the real UR10e) and 2 cm, the median error and the frac
 true link. The residual noise model is stated in the record: the posterior's Σ is fitted on
 the observer's free-motion residual (`contact.posterior.FITTED_RESIDUAL_STD`), the filter's is
 the sensor noise it assumes (`CPFConfig.residual_std`). Writes
-results/contact_eval/<source>[_<domains>]_<device>.json and a figure beside it.
+results/contact/<source>[_<domains>]_<device>.json and a figure beside it.
 
 Sources of contacts, and what each estimator is given:
   loop     the contacts the plan–execute loop makes: sampled scenes of each domain, the loop's
@@ -33,8 +33,9 @@ Sources of contacts, and what each estimator is given:
            of sampled scenes, the executions that stopped at a true contact; known free: the
            execution's `free`.
 
-On a 2-core CPU: the loop source plans 24 scenes per domain a minute or two per batch; the
-variants then take ~2 s per contact for the filter, ~0.2 s for the posterior.
+Measured on a shared 2-core CPU (2026-12-18): `--source loop --contacts 12 --batch 6
+--particles 100` 50 min (planning ~12 min per domain, most of it compilation; then the 12
+variants); `--source uniform --contacts 200 --particles 100` 13 min.
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
 from experiments.bench import device_name
 
-OUT = Path("results/contact_eval")
+OUT = Path("results/contact")
 REFINEMENTS = ("admissible", "unexplored", "link_estimator")
 VARIANTS = {"none": (), **{f"{r} only": (r,) for r in REFINEMENTS},
             "admissible+unexplored": REFINEMENTS[:2], "all": REFINEMENTS}

@@ -165,12 +165,23 @@ def test_unknown_group_option_lists_the_choices():
     ("planner.name=astar", "unknown planner 'astar'; registered: chs, cmax, freespace, wunknown"),
     ("domain.name=kitchen", "unknown scene domain 'kitchen'; valid domains: "),
     ("backend.name=mujoco", "unknown backend 'mujoco'; registered: geometric, mjx, replay, rtde"),
-    ("contact.name=kalman", "unknown contact localizer 'kalman'; registered: cpf, oracle"),
+    ("contact.name=kalman", "unknown contact localizer 'kalman'; registered: cpf, oracle, posterior"),
     ("predictor.name=gpt", "unknown predictor 'gpt'; registered: cnn, diffusion, none"),
 ])
 def test_an_unknown_stage_name_lists_the_registered_ones(override, says):
     with pytest.raises(ValueError, match=says.replace("(", r"\(")):
         C.to_spec(compose_conf([override]), output_dir="o")
+
+
+def test_contact_posterior_composes_into_its_config():
+    from blindjax.contact.posterior import FITTED_RESIDUAL_STD, PosteriorConfig
+
+    spec = C.to_spec(compose_conf(["contact=posterior", "contact.radius_m=0.02"]), output_dir="o")
+    assert spec.contact.name == "posterior"
+    assert spec.contact.config == PosteriorConfig(radius_m=0.02)
+    assert spec.contact.config.residual_std == FITTED_RESIDUAL_STD
+    with pytest.raises(ValueError, match="contact.top_k"):
+        C.to_spec(compose_conf(["contact=posterior", "contact.top_k=0"]), output_dir="o")
 
 
 def test_typo_or_wrong_type_in_a_yaml_file_fails(tmp_path):

@@ -96,6 +96,40 @@ def dynamics_of(mj: mujoco.MjModel, *, friction_scale=1.0) -> ArmDynamics:
         viscous=f32(np.asarray(VISCOUS) * scale_f), coulomb=f32(np.asarray(COULOMB) * scale_f))
 
 
+def add_payload(mj: mujoco.MjModel, mass: float, cog) -> mujoco.MjModel:
+    """`mj` (an `arm_mjmodel`) with a point mass of `mass` kg at `cog` (3,) in the flange frame
+    (DH frame 6, site `dh6`) merged into the last link's inertial (mass, centre of mass,
+    principal inertia about it by the parallel-axis theorem), in place; returned for chaining.
+    A point mass is what UR's payload setting describes when no inertia is given. The merged
+    body is the same rigid body MuJoCo makes of a jointless child body holding that mass."""
+    mass = float(mass)
+    cog = np.asarray(cog, np.float64)
+    if not (np.isfinite(mass) and mass >= 0) or cog.shape != (3,) or not np.all(np.isfinite(cog)):
+        raise config_error("payload", (mass, cog.tolist()), "a mass >= 0 kg and a finite cog (3,)")
+    if mass == 0.0:
+        return mj
+    site = mj.site("dh6").id
+    body = int(mj.site_bodyid[site])
+    point = mj.site_pos[site] + _quat_mat(mj.site_quat[site]) @ cog  # in the body's frame
+    m0, c0 = float(mj.body_mass[body]), mj.body_ipos[body].copy()
+    r0 = _quat_mat(mj.body_iquat[body])
+    total = m0 + mass
+    com = (m0 * c0 + mass * point) / total
+
+    def about_com(m, d):  # a point mass m at offset d from the new centre of mass
+        return m * (d @ d * np.eye(3) - np.outer(d, d))
+
+    inertia = (r0 * mj.body_inertia[body]) @ r0.T + about_com(m0, c0 - com) + about_com(mass, point - com)
+    moments, axes = np.linalg.eigh(inertia)
+    if np.linalg.det(axes) < 0:
+        axes[:, 0] = -axes[:, 0]
+    quat = np.zeros(4)
+    mujoco.mju_mat2Quat(quat, axes.reshape(-1))
+    mj.body_mass[body], mj.body_ipos[body] = total, com
+    mj.body_iquat[body], mj.body_inertia[body] = quat, moments
+    return mj
+
+
 def scaled_arm(robot, *, mass_scale=1.0, inertia_scale=1.0, timestep: float = 0.002,
                world_xml: str = "", top_xml: str = "") -> mujoco.MjModel:
     """`arm_mjmodel` with link masses and rotational inertias scaled (scalars or (6,))."""
@@ -112,13 +146,16 @@ def scaled_arm(robot, *, mass_scale=1.0, inertia_scale=1.0, timestep: float = 0.
 
 
 def arm_dynamics(robot, *, mass_scale=1.0, inertia_scale=1.0, friction_scale=1.0,
-                 timestep: float = 0.002) -> ArmDynamics:
+                 timestep: float = 0.002, tool=None) -> ArmDynamics:
     """The arm's dynamics with link masses, rotational inertias and friction scaled per link /
-    joint (scalars or (6,)): 1 = the nominal UR10e of `blindjax.robot.params`."""
+    joint (scalars or (6,)): 1 = the nominal UR10e of `blindjax.robot.params`; `tool` (a
+    `blindjax.robot.tool.Tool`) adds its payload (`add_payload`)."""
     scale_f = np.broadcast_to(np.asarray(friction_scale, np.float64), (DOF,))
     if not np.all(np.isfinite(scale_f) & (scale_f > 0)):
         raise config_error("friction_scale", scale_f.tolist(), "finite and > 0")
     mj = scaled_arm(robot, mass_scale=mass_scale, inertia_scale=inertia_scale, timestep=timestep)
+    if tool is not None:
+        add_payload(mj, tool.payload_kg, tool.cog)
     return dynamics_of(mj, friction_scale=scale_f)
 
 
@@ -202,5 +239,5 @@ def arm_terms(dyn: ArmDynamics, q, qd) -> ArmTerms:
 
 
 __all__ = ["ArmDynamics", "ArmTerms", "COULOMB", "COULOMB_VELOCITY", "DOF", "VISCOUS",
-           "arm_dynamics", "arm_mjmodel", "arm_terms", "bias_force", "dynamics_of", "friction",
+           "add_payload", "arm_dynamics", "arm_mjmodel", "arm_terms", "bias_force", "dynamics_of", "friction",
            "inverse_dynamics", "mass_matrix", "scaled_arm"]

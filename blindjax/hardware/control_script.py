@@ -21,7 +21,8 @@ READY, DONE = 1, 2
 _WANTED = {"movej": "movej", "# servoJ": "servoj", "# speedJ": "speedj", "speed_stop": "speed_stop",
            "servo_stop": "servo_stop", "stopj async=": "stopj", "stopl async=": "stopl",
            "protective_stop": "protective_stop", "set_watchdog": "set_watchdog",
-           "Received stop script!": "stop_script", "movel": "movel"}
+           "Received stop script!": "stop_script", "movel": "movel",
+           "get_tcp_offset": "get_tcp_offset"}
 
 
 def library_path() -> pathlib.Path:

@@ -1,54 +1,61 @@
 """A loopback UR e-Series controller emulator: RTDE (30004), dashboard (29999) and the script
 port (30003), with a MuJoCo (C engine) UR10e behind them, for dry runs through `ur-rtde`.
 
-    emu = ControllerEmulator(EmulatorConfig(host="127.0.0.1"), boxes=[...]); emu.start()
-    ...  # rtde_receive.RTDEReceiveInterface("127.0.0.1"), rtde_control.RTDEControlInterface(...)
-    emu.inject("protective_stop"); emu.commands  # every motion command received
-    emu.stop()
+    with EmulatorProcess(EmulatorConfig(host=free_loopback_host()), boxes=[...]) as emu:
+        ...  # rtde_receive.RTDEReceiveInterface(host), rtde_control.RTDEControlInterface(host)
+        emu.inject("protective_stop"); emu.report(remote_control=False); emu.snapshot()
 
-    python -m blindjax.hardware.emulator --host 127.0.0.1 --scene scene.yaml
+    python -m blindjax.hardware.emulator scene=NAME_OR_PATH host=127.0.0.1
 
 What is emulated: RTDE protocol v2 (version, controller version 5.15, output/input recipes over
-the fields in `OUTPUT_FIELDS`/input registers, start/pause, data at the requested frequency up
-to 500 Hz); the dashboard commands ur-rtde sends at connect; the control script's register
-handshake (`control_script`): ready/done in output_int_register_0, moveJ (trapezoidal joint
-profile), servoJ (target reached over `time`), stopJ, servoStop, stopScript, protectiveStop.
+the fields of `emulator_fields.OUTPUT_FIELDS`, start/pause, data at the requested frequency up
+to 500 Hz); the dashboard queries ur-rtde and the backend's pre-flight make (remote control,
+robot mode, safety status, program state, stop); the control script's register handshake
+(`control_script`): ready/done in output_int_register_0, movej (trapezoidal joint profile),
+servoj, stopj, servo_stop, speed_stop, protective_stop, get_tcp_offset, stop_script and
+set_watchdog, which arms the controller's RTDE watchdog as the script does
+(`rtde_set_watchdog("input_int_register_0", f, "stop")`: when no input package updates that
+register for 1/f s, the program is stopped). A program stop (stop_script, the watchdog, the
+dashboard's stop) stops the arm at `program_stop_decel` and removes the watchdog ("all
+watchdogs are removed on program stop", the URScript manual).
+The reported setup (robot mode, safety mode, Remote Control, speed scaling, payload, TCP:
+`EmulatorConfig`, and `report(...)` at run time) can be set apart from the emulated arm so
+that every pre-flight refusal can be tested.
 Not emulated: every other script command (answered done, logged), script semantics beyond the
 register handshake (the uploaded text is stored, not interpreted), the primary/secondary
 interfaces' state streams, and the real controller's safety system (faults are injected).
-
-The arm: `arm_mjmodel` (the same UR10e MJCF as the MJX backend) with boxes as obstacles, a
-computed-torque joint controller (nominal model + modelled friction, which the simulated arm
-also feels), stepped in real time at 500 Hz. actual_current = τ / K (K from FACTS.md),
-actual_current_as_torque = τ, target_moment = τ.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import errno
+import select
 import socket
 import sys
 import threading
 import time
 
-import mujoco
 import numpy as np
 
 from blindjax.errors import config_error
 from blindjax.hardware import control_script as cs
 from blindjax.hardware import protocol as rt
+from blindjax.hardware.emulated_arm import EmulatedArm
+from blindjax.hardware.emulator_fields import (
+    OUTPUT_FIELDS,
+    REPORTED,
+    ControllerState,
+    input_type,
+    nan_like,
+)
 from blindjax.hardware.scene import load_scene
 from blindjax.robot import params, ur10e
-from blindjax.robot.dynamics import COULOMB, COULOMB_VELOCITY, VISCOUS, arm_mjmodel
+from blindjax.robot.tool import Tool
 
-TORQUE_CONSTANT = np.array([10.0, 10.70, 8.46, 9.00, 9.48, 10.12])  # Nm/A, FACTS.md
-N_REGISTERS = 48
-# RTDE safety_status_bits: bit 0 normal, 2 protective stop, 6 robot e-stop, 7 e-stop.
-SAFETY_NORMAL, SAFETY_PROTECTIVE, SAFETY_ESTOP = 1 << 0, 1 << 2, (1 << 6) | (1 << 7)
-SAFETY_MODE = {"normal": 1, "protective_stop": 3, "emergency_stop": 7}
-RUNTIME_STOPPED, RUNTIME_PLAYING = 1, 2
 FAULTS = ("protective_stop", "emergency_stop", "drop_connection", "nan")
+PORTS = ("rtde_port", "dashboard_port", "script_port")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,7 +63,12 @@ class EmulatorConfig:
     """host: loopback address to bind (ports are the controller's fixed ones, so tests pick a
     free 127.x.y.z). frequency: controller rate (Hz). kp, kd: joint PD gains (1/s², 1/s) of the
     computed-torque controller. torque_noise: (6,) white noise σ on the reported torques (Nm).
-    version: (major, minor, bugfix, build) reported over RTDE and the dashboard."""
+    version: (major, minor, bugfix, build) reported over RTDE and the dashboard. q_start: (6,).
+    tool: what the arm carries, and the payload and TCP the controller reports. robot_mode,
+    safety_mode: the reported codes at start (`protocol.ROBOT_MODES`, `SAFETY_MODES`);
+    remote_control: the dashboard's "is in remote control"; speed_scaling: the reported
+    trajectory scaling. program_stop_decel: rad/s² at which a program stop halts the arm (the
+    real controller's rate is its own; 4 rad/s² is the backend's default stopJ)."""
 
     host: str = "127.0.0.1"
     rtde_port: int = 30004
@@ -68,224 +80,55 @@ class EmulatorConfig:
     torque_noise: tuple[float, ...] = params.TORQUE_NOISE_NM
     version: tuple[int, int, int, int] = (5, 15, 0, 0)
     q_start: tuple[float, ...] = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
+    tool: Tool = Tool()
+    robot_mode: int = rt.ROBOT_RUNNING
+    safety_mode: int = rt.SAFETY_NORMAL
+    remote_control: bool = True
+    speed_scaling: float = 1.0
+    program_stop_decel: float = 4.0
 
     def __post_init__(self):
         if not self.host.startswith("127."):
             raise config_error("host", self.host, "a loopback address 127.x.y.z")
         if not 0 < self.frequency <= 1000:
             raise config_error("frequency", self.frequency, "in (0, 1000] Hz")
-        if not (self.kp > 0 and self.kd > 0):
-            raise config_error("kp/kd", (self.kp, self.kd), "> 0")
+        if not (self.kp > 0 and self.kd > 0 and self.program_stop_decel > 0):
+            raise config_error("kp/kd/program_stop_decel", (self.kp, self.kd, self.program_stop_decel), "> 0")
         if len(self.q_start) != 6:
             raise config_error("q_start", self.q_start, "6 joint angles")
-
-
-def _field_table():
-    """RTDE output field -> (type name, getter(state))."""
-    d6 = "VECTOR6D"
-    t = {
-        "timestamp": ("DOUBLE", lambda s: s.t),
-        "actual_q": (d6, lambda s: s.q), "actual_qd": (d6, lambda s: s.qd),
-        "target_q": (d6, lambda s: s.q_ref), "target_qd": (d6, lambda s: s.qd_ref),
-        "target_qdd": (d6, lambda s: s.qdd_ref),
-        "actual_current": (d6, lambda s: s.tau_meas / TORQUE_CONSTANT),
-        "target_current": (d6, lambda s: s.tau_meas / TORQUE_CONSTANT),
-        "actual_current_as_torque": (d6, lambda s: s.tau_meas),
-        "target_moment": (d6, lambda s: s.tau_meas),
-        "joint_control_output": (d6, lambda s: s.tau_meas / TORQUE_CONSTANT),
-        "actual_TCP_pose": (d6, lambda s: s.tcp), "target_TCP_pose": (d6, lambda s: s.tcp),
-        "actual_TCP_speed": (d6, lambda s: np.zeros(6)), "target_TCP_speed": (d6, lambda s: np.zeros(6)),
-        "actual_TCP_force": (d6, lambda s: np.zeros(6)), "ft_raw_wrench": (d6, lambda s: np.zeros(6)),
-        "joint_temperatures": (d6, lambda s: np.full(6, 30.0)),
-        "actual_joint_voltage": (d6, lambda s: np.full(6, 48.0)),
-        "actual_execution_time": ("DOUBLE", lambda s: 0.0001),
-        "robot_mode": ("INT32", lambda s: 7), "joint_mode": ("VECTOR6INT32", lambda s: [253] * 6),
-        "safety_mode": ("INT32", lambda s: s.safety_mode),
-        "safety_status": ("INT32", lambda s: s.safety_mode),
-        "runtime_state": ("UINT32", lambda s: s.runtime_state),
-        "robot_status_bits": ("UINT32", lambda s: 1 | (2 if s.runtime_state == RUNTIME_PLAYING else 0)),
-        "safety_status_bits": ("UINT32", lambda s: s.safety_bits),
-        "speed_scaling": ("DOUBLE", lambda s: 1.0), "target_speed_fraction": ("DOUBLE", lambda s: 1.0),
-        "actual_momentum": ("DOUBLE", lambda s: 0.0), "actual_main_voltage": ("DOUBLE", lambda s: 48.0),
-        "actual_robot_voltage": ("DOUBLE", lambda s: 48.0), "actual_robot_current": ("DOUBLE", lambda s: 1.0),
-        "actual_tool_accelerometer": ("VECTOR3D", lambda s: [0.0, 0.0, 9.81]),
-        "actual_digital_input_bits": ("UINT64", lambda s: 0),
-        "actual_digital_output_bits": ("UINT64", lambda s: 0),
-        "standard_analog_input0": ("DOUBLE", lambda s: 0.0), "standard_analog_input1": ("DOUBLE", lambda s: 0.0),
-        "standard_analog_output0": ("DOUBLE", lambda s: 0.0), "standard_analog_output1": ("DOUBLE", lambda s: 0.0),
-        "output_bit_registers0_to_31": ("UINT32", lambda s: 0),
-        "output_bit_registers32_to_63": ("UINT32", lambda s: 0),
-        "tool_mode": ("UINT32", lambda s: 0), "tool_analog_input0": ("DOUBLE", lambda s: 0.0),
-        "tool_analog_input1": ("DOUBLE", lambda s: 0.0),
-        "tool_output_voltage": ("INT32", lambda s: 0), "tool_output_current": ("DOUBLE", lambda s: 0.0),
-        "tool_temperature": ("DOUBLE", lambda s: 30.0), "payload": ("DOUBLE", lambda s: 0.0),
-    }
-    for i in range(N_REGISTERS):
-        t[f"output_int_register_{i}"] = ("INT32", lambda s, i=i: int(s.out_int[i]))
-        t[f"output_double_register_{i}"] = ("DOUBLE", lambda s, i=i: float(s.out_double[i]))
-    return t
-
-
-OUTPUT_FIELDS = _field_table()
-
-
-def _input_type(name: str) -> str | None:
-    for prefix, kind in (("input_int_register_", "INT32"), ("input_double_register_", "DOUBLE"),
-                         ("input_bit_register_", "BOOL")):
-        if name.startswith(prefix) and name[len(prefix):].isdigit():
-            return kind
-    if name in ("speed_slider_mask", "standard_digital_output_mask", "standard_digital_output",
-                "configurable_digital_output_mask", "configurable_digital_output",
-                "tool_digital_output_mask", "tool_digital_output"):
-        return "UINT32" if "speed" in name else "UINT8"
-    if name in ("speed_slider_fraction", "external_force_torque"):
-        return "DOUBLE" if name == "speed_slider_fraction" else "VECTOR6D"
-    return None
-
-
-class _ArmSim:
-    """The MuJoCo arm and its trajectory generator (one thread steps it)."""
-
-    def __init__(self, config: EmulatorConfig, boxes, robot):
-        world = "\n".join(
-            f'    <geom class="world" type="box" pos="{" ".join(map(str, b["center"]))}" '
-            f'size="{" ".join(map(str, b["half_extents"]))}"/>' for b in boxes)
-        self.model = arm_mjmodel(robot, 1.0 / config.frequency, world)
-        self.data = mujoco.MjData(self.model)
-        self.cfg = config
-        self.rng = np.random.default_rng(0)
-        self.data.qpos[:] = config.q_start
-        mujoco.mj_forward(self.model, self.data)
-        self.q_ref = np.array(config.q_start, float)
-        self.qd_ref = np.zeros(6)
-        self.qdd_ref = np.zeros(6)
-        self.traj = None  # (t0, q0, dq unit, length, v, a) trapezoid, or servo/stop tuples
-        self.tau_meas = np.zeros(6)
-        self.t = 0.0
-        self.brake = False
-
-    def friction(self, qd):
-        return np.asarray(VISCOUS) * qd + np.asarray(COULOMB) * np.tanh(qd / COULOMB_VELOCITY)
-
-    def move_to(self, q, speed, accel):
-        q0 = self.q_ref.copy()
-        delta = np.asarray(q, float) - q0
-        length = float(np.max(np.abs(delta)))  # the leading joint moves at speed (UR's movej)
-        self.traj = ("move", self.t, q0, delta / max(length, 1e-12), length, speed, accel)
-
-    def servo_to(self, q, duration):
-        self.traj = ("servo", self.t, self.q_ref.copy(), np.asarray(q, float), max(duration, 1e-3))
-
-    def stop(self, decel):
-        self.traj = ("stop", decel)
-
-    def moving(self) -> bool:
-        return self.traj is not None
-
-    def _reference(self, dt):
-        kind = None if self.traj is None else self.traj[0]
-        if kind == "move":
-            _, t0, q0, u, length, v, a = self.traj
-            s, sd, sdd = _trapezoid(self.t - t0, length, v, a)
-            self.q_ref, self.qd_ref, self.qdd_ref = q0 + u * s, u * sd, u * sdd
-            if s >= length and sd == 0.0:
-                self.traj = None
-        elif kind == "servo":
-            _, t0, q0, q1, dur = self.traj
-            f = min((self.t - t0) / dur, 1.0)
-            self.q_ref, self.qd_ref, self.qdd_ref = q0 + f * (q1 - q0), (q1 - q0) / dur * (f < 1), np.zeros(6)
-            if f >= 1.0:
-                self.traj, self.qd_ref = None, np.zeros(6)
-        elif kind == "stop":
-            speed = np.linalg.norm(self.qd_ref)
-            if speed <= self.traj[1] * dt:
-                self.qd_ref, self.qdd_ref, self.traj = np.zeros(6), np.zeros(6), None
-            else:
-                self.qdd_ref = -self.qd_ref / speed * self.traj[1]
-                self.qd_ref = self.qd_ref + self.qdd_ref * dt
-                self.q_ref = self.q_ref + self.qd_ref * dt
-        else:
-            self.qd_ref, self.qdd_ref = np.zeros(6), np.zeros(6)
-
-    def step(self):
-        m, d, dt = self.model, self.data, self.model.opt.timestep
-        if self.brake:  # protective / emergency stop: hold where it is (a category-1 stop)
-            self.q_ref, self.traj = d.qpos.copy(), None
-        self._reference(dt)
-        mass = np.zeros((6, 6))
-        mujoco.mj_fullM(m, d, mass)
-        qdd = self.qdd_ref + self.cfg.kp * (self.q_ref - d.qpos) + self.cfg.kd * (self.qd_ref - d.qvel)
-        tau = mass @ qdd + d.qfrc_bias + self.friction(d.qvel)
-        d.qfrc_applied[:] = tau - self.friction(d.qvel)  # the arm's own friction eats some
-        mujoco.mj_step(m, d)
-        self.tau_meas = tau + self.rng.normal(0.0, self.cfg.torque_noise)
-        self.t += dt
-
-    def in_contact(self) -> bool:
-        return self.data.ncon > 0
-
-
-def _trapezoid(t, length, v, a):
-    """Position, velocity, acceleration at time t along a rest-to-rest trapezoid."""
-    if length <= 0:
-        return 0.0, 0.0, 0.0
-    t_acc = v / a
-    if a * t_acc**2 > length:  # triangular
-        t_acc = np.sqrt(length / a)
-        v = a * t_acc
-    t_flat = (length - a * t_acc**2) / v
-    total = 2 * t_acc + t_flat
-    if t <= 0:
-        return 0.0, 0.0, 0.0
-    if t < t_acc:
-        return 0.5 * a * t * t, a * t, a
-    if t < t_acc + t_flat:
-        return 0.5 * a * t_acc**2 + v * (t - t_acc), v, 0.0
-    if t < total:
-        r = total - t
-        return length - 0.5 * a * r * r, a * r, -a
-    return length, 0.0, 0.0
-
-
-class _State:
-    """What the RTDE outputs read (written by the sim thread under the emulator's lock)."""
-
-    def __init__(self):
-        self.t = 0.0
-        self.q = self.qd = self.q_ref = self.qd_ref = self.qdd_ref = self.tau_meas = np.zeros(6)
-        self.tcp = np.zeros(6)
-        self.safety_mode, self.safety_bits = SAFETY_MODE["normal"], SAFETY_NORMAL
-        self.runtime_state = RUNTIME_STOPPED
-        self.out_int = np.zeros(N_REGISTERS, np.int64)
-        self.out_double = np.zeros(N_REGISTERS)
-        self.in_int = np.zeros(N_REGISTERS, np.int64)
-        self.in_double = np.zeros(N_REGISTERS)
-        self.nan = False
+        if self.robot_mode not in rt.ROBOT_MODES or self.safety_mode not in rt.SAFETY_MODES:
+            raise config_error("robot_mode/safety_mode", (self.robot_mode, self.safety_mode),
+                               "codes of protocol.ROBOT_MODES / SAFETY_MODES")
 
 
 class _RTDEClient:
     def __init__(self, sock):
         self.sock = sock
-        self.outputs: dict[int, tuple[list[str], list[str], float]] = {}
+        self.outputs: dict[int, tuple[list[str], list[str]]] = {}
         self.inputs: dict[int, tuple[list[str], list[str]]] = {}
         self.started = False
         self.every = 1
         self.send_lock = threading.Lock()
         self.next_output = 1  # outputs and inputs number their recipes apart (as URControl)
         self.next_input = 1
+        self.dropped = 0  # data packages not sent: the client was not reading (frozen)
 
 
 class ControllerEmulator:
-    """The emulated controller (see the module docstring). `commands`: every motion command
-    the control script received, as dicts {t, id, name, args}; `dashboard_log`: every
-    dashboard line; `script`: the last uploaded program text."""
+    """The emulated controller (see the module docstring). `commands`: every script command
+    received, as dicts {t, id, name, args, int1}; `events`: what the controller did on its own
+    ({t, kind: watchdog | program_stopped | at_rest, ...}); `dashboard_log`: every dashboard
+    line; `script`: the last uploaded program text."""
 
     def __init__(self, config: EmulatorConfig = EmulatorConfig(), boxes=(), robot=None):
-        self.config = config
-        self.sim = _ArmSim(config, list(boxes), robot or ur10e())
-        self.state = _State()
+        self.config = c = config
+        self.sim = EmulatedArm(robot or ur10e(), list(boxes), c.frequency, c.kp, c.kd, c.torque_noise,
+                               c.q_start, c.tool)
+        self.state = ControllerState(c.tool, c.robot_mode, c.safety_mode, c.remote_control,
+                                     c.speed_scaling)
         self.lock = threading.RLock()
         self.commands: list[dict] = []
+        self.events: list[dict] = []
         self.dashboard_log: list[str] = []
         self.script = ""
         self.clients: list[_RTDEClient] = []
@@ -295,6 +138,10 @@ class ControllerEmulator:
         self._conns: list[socket.socket] = []
         self.offline = False  # after drop_connection: nothing is served again
         self._cmd_active = 0
+        self._blocking = False
+        self._watchdog_s: float | None = None  # armed watchdog's period (s of controller time)
+        self._last_update_t = 0.0  # the watchdog's register, last updated (controller time)
+        self._awaiting_rest: str | None = None  # a stop whose arrival at rest is reported
         self._ids = cs.command_ids()
         self._names = {v: k for k, v in self._ids.items()}
         self._publish()
@@ -302,11 +149,20 @@ class ControllerEmulator:
     # --- lifecycle -------------------------------------------------------------------------
     def start(self) -> ControllerEmulator:
         c = self.config
-        for port, handler in ((c.rtde_port, self._serve_rtde), (c.dashboard_port, self._serve_dashboard),
-                              (c.script_port, self._serve_script)):
+        for name, handler in zip(PORTS, (self._serve_rtde, self._serve_dashboard, self._serve_script)):
+            port = getattr(c, name)
             srv = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
             srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-            srv.bind((c.host, port))
+            try:
+                srv.bind((c.host, port))
+            except OSError as err:
+                srv.close()
+                self.stop()
+                if err.errno != errno.EADDRINUSE:
+                    raise
+                raise OSError(err.errno, f"port {port} on {c.host} is in use (another emulator or "
+                              f"controller listens there): start the emulator on another loopback "
+                              f"address, e.g. host={free_loopback_host()}") from None
             srv.listen(8)
             srv.settimeout(0.2)
             self._servers.append(srv)
@@ -353,12 +209,12 @@ class ControllerEmulator:
         finally:
             _close(conn)
 
-    # --- faults ----------------------------------------------------------------------------
+    # --- faults and the reported setup -------------------------------------------------------
     def inject(self, fault: str):
         """One of FAULTS: protective_stop / emergency_stop brake the arm and stop the program;
         drop_connection is a pulled cable: every socket and listener closes and no client can
-        connect again for the rest of the run (the arm goes on with the command it had, as a
-        real controller's does); nan sends NaN in every double field.
+        connect again for the rest of the run (the program goes on until its watchdog, if armed,
+        stops it); nan sends NaN in every double field.
 
         Why no reconnection: ur-rtde 1.6.5's control interface reconnects on its own from a
         background thread, and when that succeeded here its reconnect loop corrupted the
@@ -370,15 +226,29 @@ class ControllerEmulator:
         with self.lock:
             if fault in ("protective_stop", "emergency_stop"):
                 self.sim.brake = True
-                self.state.safety_mode = SAFETY_MODE[fault]
-                self.state.safety_bits = SAFETY_PROTECTIVE if fault == "protective_stop" else SAFETY_ESTOP
-                self.state.runtime_state = RUNTIME_STOPPED
+                self.state.set_safety_mode(3 if fault == "protective_stop" else 7)
+                self._program_stop(fault, brake=False)
             elif fault == "nan":
                 self.state.nan = True
         if fault == "drop_connection":
             self.offline = True
             for s in list(self._servers) + list(self._conns):
                 _close(s)
+
+    def report(self, **values):
+        """Report values of `REPORTED` apart from the emulated arm (what a misconfigured or
+        stopped controller would say): robot_mode, safety_mode, remote_control, speed_scaling,
+        speed_fraction, payload_kg, payload_cog, tcp."""
+        unknown = sorted(set(values) - set(REPORTED))
+        if unknown:
+            raise ValueError(f"cannot report {unknown}: one of {REPORTED}")
+        with self.lock:
+            for name, value in values.items():
+                if name == "safety_mode":
+                    self.state.set_safety_mode(value)
+                else:
+                    setattr(self.state, name, np.asarray(value, np.float64) if name in ("payload_cog", "tcp")
+                            else value)
 
     def in_contact(self) -> bool:
         with self.lock:
@@ -391,9 +261,11 @@ class ControllerEmulator:
         step = 0
         while not self._stop.is_set():
             with self.lock:
+                self._watchdog_tick()
                 self._script_tick()
                 self.sim.step()
                 self._publish()
+                self._rest_tick()
             step += 1
             for cl in list(self.clients):
                 if cl.started and step % cl.every == 0:
@@ -409,13 +281,39 @@ class ControllerEmulator:
         s, sim = self.state, self.sim
         s.t, s.q, s.qd = sim.t, sim.data.qpos.copy(), sim.data.qvel.copy()
         s.q_ref, s.qd_ref, s.qdd_ref, s.tau_meas = sim.q_ref.copy(), sim.qd_ref.copy(), sim.qdd_ref.copy(), sim.tau_meas.copy()
-        flange = sim.data.site_xpos[-1] if sim.model.nsite else np.zeros(3)
-        s.tcp = np.concatenate([flange, np.zeros(3)])
+        s.tcp_pose = sim.tcp_pose(s.tcp)
+
+    def _event(self, kind: str, **detail):
+        self.events.append({"t": self.sim.t, "kind": kind, **detail})
+
+    def _rest_tick(self):
+        if self._awaiting_rest is not None and not self.sim.moving() and self.sim.speed() < 1e-2:
+            self._event("at_rest", after=self._awaiting_rest)
+            self._awaiting_rest = None
+
+    def _program_stop(self, reason: str, brake: bool = True):
+        """The program stops (stop_script, the watchdog, the dashboard, a safety stop): the arm
+        halts, the script's registers rest, every watchdog is removed."""
+        s = self.state
+        was_running = s.runtime_state == rt.RUNTIME_PLAYING
+        s.runtime_state = rt.RUNTIME_STOPPED
+        self._cmd_active, self._watchdog_s = 0, None
+        if brake and self.sim.moving():
+            self.sim.stop(self.config.program_stop_decel)
+        if was_running or reason != "stop_script":
+            self._event("program_stopped", reason=reason, speed=self.sim.speed())
+            self._awaiting_rest = reason
+
+    def _watchdog_tick(self):
+        if (self._watchdog_s is not None and self.state.runtime_state == rt.RUNTIME_PLAYING
+                and self.sim.t - self._last_update_t > self._watchdog_s):
+            self._event("watchdog", period=self._watchdog_s, last_update=self._last_update_t)
+            self._program_stop("watchdog")
 
     # --- the control script's register handshake --------------------------------------------
     def _script_tick(self):
         s = self.state
-        if s.runtime_state != RUNTIME_PLAYING:
+        if s.runtime_state != rt.RUNTIME_PLAYING:
             return
         cmd = int(s.in_int[0])
         if self._cmd_active == 0:
@@ -447,11 +345,16 @@ class ControllerEmulator:
             sim.servo_to(args[:6], args[8])
         elif cmd in (ids["stopj"], ids["servo_stop"], ids["speed_stop"]):
             sim.stop(args[0] if cmd == ids["stopj"] and args[0] > 0 else 4.0)
+            self._awaiting_rest = name
         elif cmd == ids["protective_stop"]:
             self.inject("protective_stop")
+        elif cmd == ids["get_tcp_offset"]:
+            s.out_double[:6] = s.tcp
+        elif cmd == ids["set_watchdog"]:
+            if args[0] > 0:
+                self._watchdog_s, self._last_update_t = 1.0 / args[0], sim.t
         elif cmd == ids["stop_script"]:
-            s.runtime_state = RUNTIME_STOPPED
-            self._cmd_active = 0
+            self._program_stop("stop_script")
 
     # --- RTDE ------------------------------------------------------------------------------
     def _serve_rtde(self, conn):
@@ -485,7 +388,7 @@ class ControllerEmulator:
             self._reply(cl, kind, bytes([rid if "NOT_FOUND" not in types else 0]) + ",".join(types).encode())
         elif kind == rt.SETUP_INPUTS:
             names = [n for n in payload.decode().split(",") if n]
-            types = [_input_type(n) or "NOT_FOUND" for n in names]
+            types = [input_type(n) or "NOT_FOUND" for n in names]
             rid = cl.next_input
             cl.next_input += 1
             ok = "NOT_FOUND" not in types
@@ -508,7 +411,10 @@ class ControllerEmulator:
                 with self.lock:
                     for n, v in zip(names, values):
                         if n.startswith("input_int_register_"):
-                            self.state.in_int[int(n.rsplit("_", 1)[1])] = v
+                            i = int(n.rsplit("_", 1)[1])
+                            self.state.in_int[i] = v
+                            if i in (0, 24):  # the register the script's watchdog watches
+                                self._last_update_t = self.sim.t
                         elif n.startswith("input_double_register_"):
                             self.state.in_double[int(n.rsplit("_", 1)[1])] = v
 
@@ -518,12 +424,17 @@ class ControllerEmulator:
             for rid, (names, types) in cl.outputs.items():
                 values = [OUTPUT_FIELDS[n][1](self.state) for n in names]
                 if self.state.nan:
-                    values = [_nan_like(t, v) for t, v in zip(types, values)]
+                    values = [nan_like(t, v) for t, v in zip(types, values)]
                 packets.append(bytes([rid]) + rt.pack_values(types, values))
         try:
+            # a client that stopped reading (a frozen process) must not stall the controller:
+            # drop its packages while its socket buffer is full, as ur-rtde would see a gap
+            if not select.select([], [cl.sock], [], 0)[1]:
+                cl.dropped += len(packets)
+                return
             for p in packets:
                 self._reply(cl, rt.DATA_PACKAGE, p)
-        except OSError:
+        except (OSError, ValueError):
             cl.started = False
 
     # --- dashboard and script port ---------------------------------------------------------
@@ -544,21 +455,24 @@ class ControllerEmulator:
     def _dashboard_answer(self, text: str) -> str:
         v = ".".join(map(str, self.config.version))
         low = text.lower()
-        answers = {
-            "polyscopeversion": f"URSoftware {v} (Dec 15 2026)", "version": v,
-            "is in remote control": "true", "robotmode": "Robotmode: RUNNING",
-            "safetystatus": "Safetystatus: " + {1: "NORMAL", 3: "PROTECTIVE_STOP"}.get(
-                self.state.safety_mode, "ROBOT_EMERGENCY_STOP"),
-            "safetymode": "Safetymode: NORMAL", "programstate": "STOPPED <unnamed>",
-            "running": f"Program running: {'true' if self.state.runtime_state == RUNTIME_PLAYING else 'false'}",
-            "stop": "Stopped", "power on": "Powering on", "brake release": "Brake releasing",
-            "close safety popup": "closing safety popup",
-            "unlock protective stop": "Protective stop releasing",
-            "get serial number": "20265000000", "get robot model": "UR10",
-        }
-        if low == "stop":
-            with self.lock:
-                self.state.runtime_state = RUNTIME_STOPPED
+        s = self.state
+        with self.lock:
+            running = s.runtime_state == rt.RUNTIME_PLAYING
+            safety = rt.SAFETY_MODES.get(s.safety_mode, "UNDEFINED_SAFETY_MODE")
+            answers = {
+                "polyscopeversion": f"URSoftware {v} (Dec 15 2026)", "version": v,
+                "is in remote control": "true" if s.remote_control else "false",
+                "robotmode": "Robotmode: " + rt.ROBOT_MODES.get(s.robot_mode, "NO_CONTROLLER"),
+                "safetystatus": "Safetystatus: " + safety, "safetymode": "Safetymode: " + safety,
+                "programstate": ("PLAYING" if running else "STOPPED") + " <unnamed>",
+                "running": f"Program running: {'true' if running else 'false'}",
+                "stop": "Stopped", "power on": "Powering on", "brake release": "Brake releasing",
+                "close safety popup": "closing safety popup",
+                "unlock protective stop": "Protective stop releasing",
+                "get serial number": "20265000000", "get robot model": "UR10",
+            }
+            if low == "stop":
+                self._program_stop("dashboard")
         return answers.get(low, f"could not understand: '{text}'")
 
     def _serve_script(self, conn):
@@ -581,19 +495,12 @@ class ControllerEmulator:
     def _run_program(self, text: str):
         with self.lock:
             self.script = text
-            if self.state.safety_bits != SAFETY_NORMAL:
-                return  # a stopped arm does not start programs
-            self.state.runtime_state = RUNTIME_PLAYING
+            s = self.state
+            if s.safety_mode != rt.SAFETY_NORMAL or s.robot_mode != rt.ROBOT_RUNNING:
+                return  # a stopped or unpowered arm does not start programs
+            s.runtime_state = rt.RUNTIME_PLAYING
             self._cmd_active = 0
-            self.state.out_int[0] = cs.READY
-
-
-def _nan_like(t, v):
-    if t == "DOUBLE":
-        return float("nan")
-    if t in ("VECTOR6D", "VECTOR3D"):
-        return [float("nan")] * len(v)
-    return v
+            s.out_int[0] = cs.READY
 
 
 def _close(sock):
@@ -620,17 +527,20 @@ def free_loopback_host(ports=(30004, 29999, 30003), tries: int = 64) -> str:
 
 
 def main(argv=None):
-    """`python -m blindjax.hardware.emulator [scene=PATH] [host=127.0.0.1]` (key=value, as the
-    runner's overrides; --scene/--host also work). Serves until Ctrl-C."""
+    """`python -m blindjax.hardware.emulator [scene=NAME_OR_PATH] [host=127.0.0.1]` (key=value,
+    as the runner's overrides; --scene/--host also work). Serves until Ctrl-C."""
     argv = sys.argv[1:] if argv is None else argv
     args = [f"--{a}" if "=" in a and not a.startswith("-") else a for a in argv]
     ap = argparse.ArgumentParser(description="loopback UR controller emulator")
     ap.add_argument("--host", default="127.0.0.1")
     ap.add_argument("--scene", default=None, help="scene YAML (blindjax.hardware.scene)")
     ns = ap.parse_args(args)
-    scene = load_scene(ns.scene) if ns.scene else None
-    cfg = EmulatorConfig(host=ns.host, **({"q_start": scene.q_start} if scene else {}))
-    emu = ControllerEmulator(cfg, boxes=scene.emulator_boxes() if scene else ()).start()
+    try:
+        scene = load_scene(ns.scene) if ns.scene else None
+        cfg = EmulatorConfig(host=ns.host, **({"q_start": scene.q_start, "tool": scene.tool} if scene else {}))
+        emu = ControllerEmulator(cfg, boxes=scene.emulator_boxes() if scene else ()).start()
+    except (OSError, ValueError) as err:  # a port in use, a bad scene or host: one line
+        sys.exit(f"emulator: {err}")
     print(f"controller emulator on {ns.host}: RTDE 30004, dashboard 29999, script 30003"
           f"{'; scene ' + ns.scene if scene else ''}; Ctrl-C stops", flush=True)
     try:
@@ -640,13 +550,14 @@ def main(argv=None):
         emu.stop()
 
 
-if __name__ == "__main__":
-    main()
-
-
 def _serve_process(config, boxes, conn):
-    emu = ControllerEmulator(config, boxes=boxes).start()
-    conn.send("ready")
+    try:
+        emu = ControllerEmulator(config, boxes=boxes).start()
+    except Exception as err:  # reported to the parent, which raises it
+        conn.send(("error", f"{type(err).__name__}: {err}"))
+        conn.close()
+        return
+    conn.send(("ready", None))
     try:
         while True:
             if not conn.poll(0.5):
@@ -657,11 +568,21 @@ def _serve_process(config, boxes, conn):
             if op == "inject":
                 emu.inject(arg)
                 conn.send(None)
+            elif op == "report":
+                try:
+                    emu.report(**arg)
+                    conn.send(None)
+                except ValueError as err:
+                    conn.send(err)
             elif op == "get":
                 with emu.lock:
-                    conn.send({"commands": list(emu.commands), "dashboard": list(emu.dashboard_log),
-                               "script": emu.script, "in_contact": emu.sim.in_contact(),
-                               "q": emu.state.q.tolist(), "t": emu.state.t})
+                    conn.send({"commands": list(emu.commands), "events": list(emu.events),
+                               "dashboard": list(emu.dashboard_log), "script": emu.script,
+                               "in_contact": emu.sim.in_contact(), "q": emu.state.q.tolist(),
+                               "qd": emu.state.qd.tolist(), "t": emu.state.t,
+                               "runtime_state": emu.state.runtime_state,
+                               "watchdog_s": emu._watchdog_s,
+                               "dropped": sum(c.dropped for c in emu.clients)})
     except (EOFError, OSError):
         pass
     finally:
@@ -673,7 +594,9 @@ class EmulatorProcess:
     """The emulator in a child process. ur-rtde's Python bindings hold the GIL while they block
     (its constructors wait for the controller's answers), so an emulator sharing the client's
     interpreter would deadlock (measured: the constructor never returned). Use as a context
-    manager; `inject(fault)`, `snapshot()` -> {commands, dashboard, script, in_contact, q, t}."""
+    manager; `inject(fault)`, `report(**values)`, `snapshot()` -> {commands, events, dashboard,
+    script, in_contact, q, qd, t, runtime_state, watchdog_s, dropped}. A failed start (a port
+    in use) raises its error here."""
 
     def __init__(self, config: EmulatorConfig = EmulatorConfig(), boxes=(), start_timeout_s: float = 60.0):
         import multiprocessing as mp
@@ -689,19 +612,34 @@ class EmulatorProcess:
         if not self._conn.poll(self._timeout):
             self.stop()
             raise TimeoutError(f"the controller emulator did not start within {self._timeout} s")
-        self._conn.recv()
+        try:
+            status, message = self._conn.recv()
+        except EOFError:
+            self._proc.join(timeout=5.0)
+            raise RuntimeError(f"the controller emulator's process ended before it started "
+                               f"(exit code {self._proc.exitcode}; a script that starts it needs "
+                               f"an `if __name__ == '__main__':` guard)") from None
+        if status == "error":
+            self._proc.join(timeout=5.0)
+            raise RuntimeError(f"the controller emulator on {self.config.host} did not start: {message}")
         return self
 
     def _ask(self, op, arg=None, timeout=10.0):
         self._conn.send((op, arg))
         if not self._conn.poll(timeout):
             raise TimeoutError(f"the controller emulator did not answer {op!r} within {timeout} s")
-        return self._conn.recv()
+        answer = self._conn.recv()
+        if isinstance(answer, Exception):
+            raise answer
+        return answer
 
     def inject(self, fault: str):
         if fault not in FAULTS:
             raise ValueError(f"fault {fault!r} is not one of {FAULTS}")
         self._ask("inject", fault)
+
+    def report(self, **values):
+        self._ask("report", values)
 
     def snapshot(self) -> dict:
         return self._ask("get")
@@ -722,3 +660,7 @@ class EmulatorProcess:
 
     def __exit__(self, *exc):
         self.stop()
+
+
+if __name__ == "__main__":
+    main()

@@ -2,7 +2,8 @@
 
 Every message is `>HB` (uint16 size including the 3-byte header, uint8 type) then a payload,
 big-endian. Data packages ('U') start with their recipe id. `pack_values`/`unpack_values`
-turn a recipe's values into bytes and back by the recipe's type names.
+turn a recipe's values into bytes and back by the recipe's type names. The state fields'
+codes (robot_mode, safety_mode, safety_status_bits, runtime_state) are the guide's too.
 """
 
 from __future__ import annotations
@@ -25,6 +26,32 @@ TYPE_FORMATS = {"INT32": "i", "UINT32": "I", "UINT64": "Q", "DOUBLE": "d", "VECT
                 "VECTOR6D": "6d", "VECTOR6INT32": "6i", "VECTOR6UINT32": "6I", "UINT8": "B",
                 "BOOL": "?"}
 TYPE_WIDTH = {"VECTOR3D": 3, "VECTOR6D": 6, "VECTOR6INT32": 6, "VECTOR6UINT32": 6}
+
+
+# robot_mode, safety_mode and runtime_state values; safety_status_bits' bits (the RTDE guide).
+ROBOT_MODES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING",
+               3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING",
+               8: "UPDATING_FIRMWARE"}
+ROBOT_RUNNING = 7
+SAFETY_MODES = {1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY",
+                5: "SAFEGUARD_STOP", 6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP",
+                8: "VIOLATION", 9: "FAULT", 10: "VALIDATE_JOINT_ID", 11: "UNDEFINED_SAFETY_MODE",
+                12: "AUTOMATIC_MODE_SAFEGUARD_STOP", 13: "SYSTEM_THREE_POSITION_ENABLING_STOP"}
+SAFETY_NORMAL = 1
+SAFETY_BITS = ("normal", "reduced", "protective_stop", "recovery", "safeguard_stop",
+               "system_emergency_stop", "robot_emergency_stop", "emergency_stop", "violation",
+               "fault", "stopped_due_to_safety")
+PROTECTIVE_BITS = 1 << 2
+ESTOP_BITS = (1 << 5) | (1 << 6) | (1 << 7)
+RUNTIME_STATES = {0: "STOPPING", 1: "STOPPED", 2: "PLAYING", 3: "PAUSING", 4: "PAUSED", 5: "RESUMING"}
+RUNTIME_STOPPED, RUNTIME_PLAYING = 1, 2
+
+
+def safety_bits_of(mode: int) -> int:
+    """The safety_status_bits a controller in safety `mode` reports (one bit per mode, the
+    e-stops with the any-e-stop bit 7)."""
+    bit = {1: 0, 2: 1, 3: 2, 4: 3, 5: 4, 6: 5, 7: 6, 8: 8, 9: 9, 12: 4, 13: 4}.get(int(mode), 10)
+    return (1 << bit) | ((1 << 7) if mode in (6, 7) else 0)
 
 
 def message(kind: int, payload: bytes = b"") -> bytes:
@@ -75,6 +102,8 @@ def unpack_values(types: list[str], payload: bytes) -> list:
     return out
 
 
-__all__ = ["DATA_PACKAGE", "GET_URCONTROL_VERSION", "HEADER", "PAUSE", "REQUEST_PROTOCOL_VERSION",
+__all__ = ["DATA_PACKAGE", "ESTOP_BITS", "PROTECTIVE_BITS", "ROBOT_MODES", "ROBOT_RUNNING",
+           "RUNTIME_PLAYING", "RUNTIME_STATES", "RUNTIME_STOPPED", "SAFETY_BITS", "SAFETY_MODES",
+           "SAFETY_NORMAL", "safety_bits_of", "GET_URCONTROL_VERSION", "HEADER", "PAUSE", "REQUEST_PROTOCOL_VERSION",
            "SETUP_INPUTS", "SETUP_OUTPUTS", "START", "TEXT_MESSAGE", "TYPE_FORMATS", "message",
            "pack_values", "recv_exact", "recv_message", "struct_of", "unpack_values"]

@@ -1,8 +1,11 @@
 """`backend=replay log=PATH`: a logged rtde trial re-run offline.
 
 Each call returns the next logged execution, recomputed from the raw signals alone: the
-momentum observer (`ReplayConfig.observer_gain`/`observer_threshold`, restarted at each edge's first sample as online,
-samples the client missed held as online) decides where the contact was detected, q_col is the
+momentum observer (`ReplayConfig.observer_gain`/`observer_threshold`, on the arm carrying the
+payload the trial declared (its log.json), restarted at each edge's first sample as online,
+samples the client missed held as online) decides where the contact was detected from the
+samples of the edges and the brake (the retract and the stop sequence are logged too, and
+left out here), q_col is the
 logged configuration there and the window ends at rest, so a different observer setting
 can be tried on a real trial; the loop's `contact=` stage then re-runs the filter on it. The
 planner must plan the same path as in the trial (same seed, same settings): a different one
@@ -20,17 +23,19 @@ import jax.numpy as jnp
 import numpy as np
 
 from blindjax.hardware.config import MAX_HELD_SAMPLES, ReplayConfig, observer_config
-from blindjax.hardware.signal_log import read_log
+from blindjax.hardware.signal_log import read_log, read_manifest
 from blindjax.robot.dynamics import arm_dynamics
 from blindjax.robot.observer import observer_init, observer_step
+from blindjax.robot.tool import Tool
 from blindjax.sim.execution import Execution, JointSignals, observed_execution
 
 
 @dataclasses.dataclass(frozen=True)
 class ReplayedCall:
     """One logged execution re-run. path (L, 6); contact; failed_edge (-1 none); detect_index
-    into the call's samples (-1 none); q_col (6,); residual (N, 6) offline; logged_residual
-    (N, 6) online; t, q, qd, tau (N,)/(N, 6) the raw samples; exec_s; path_length."""
+    into the call's edge and brake samples (-1 none); q_col (6,); residual (N, 6) offline;
+    logged_residual (N, 6) online; t, q, qd, tau (N,)/(N, 6) those raw samples; exec_s,
+    path_length: over all of the call's samples (the retract included), as online."""
 
     path: np.ndarray
     contact: bool
@@ -53,7 +58,8 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
     config = ReplayConfig(log=str(log)) if config is None else config
     samples, events = read_log(log)
     observer = observer_config(config)
-    dyn = arm_dynamics(robot, timestep=observer.dt)
+    tool = Tool(**read_manifest(log)["trial"].get("tool") or {})
+    dyn = arm_dynamics(robot, timestep=observer.dt, tool=tool)
     thr = np.asarray(observer.threshold)
 
     @jax.jit
@@ -68,8 +74,10 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
     for ev in (e for e in events if e["kind"] == "call"):
         call = ev["call"]
         path = np.asarray(ev["path"])
-        mine = samples["call"] == call
+        every = samples["call"] == call
+        mine = every & np.isin(samples["phase"], ("move", "brake"))
         t, q, qd, tau, edge = (samples[k][mine] for k in ("t", "q", "qd", "tau", "edge"))
+        t_all, q_all = samples["t"][every], samples["q"][every]
         res = np.zeros_like(q)
         fired = np.zeros(len(t), bool)  # a sample fires if any of its held steps did (as online)
         for e in np.unique(edge):
@@ -101,8 +109,8 @@ def replay_log(log, robot, config: ReplayConfig | None = None) -> list[ReplayedC
             path=path, contact=contact, failed_edge=int(edge[detect]) if contact else -1,
             detect_index=detect, q_col=q[detect] if contact else path[-1], residual=res,
             logged_residual=samples["r"][mine], t=t, q=q, qd=qd, tau=tau, edge=edge,
-            exec_s=float(t[-1] - t[0]) if len(t) else 0.0,
-            path_length=float(np.sum(np.linalg.norm(np.diff(q, axis=0), axis=-1))) if len(t) else 0.0))
+            exec_s=float(t_all[-1] - t_all[0]) if len(t_all) else 0.0,
+            path_length=float(np.sum(np.linalg.norm(np.diff(q_all, axis=0), axis=-1))) if len(t_all) else 0.0))
     return out
 
 

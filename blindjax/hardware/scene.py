@@ -8,13 +8,19 @@ The real world has no scene generator. The file gives, in the robot's base frame
     unknown: {lo: [0.5, -0.4, 0.31], hi: [0.9, 0.4, 0.80]}   # the region inside the cabinet
     q_start: [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
     q_goal:  [0.4, -1.40, 1.50, -1.67, -1.57, 0.0]
+    tool:                          # what the flange carries, as set on the pendant
+      payload_kg: 0.0              #   (kg; optional, default: a bare flange)
+      cog: [0.0, 0.0, 0.0]         #   its centre of gravity in the flange frame (m)
+      tcp: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]  # the TCP in the flange frame (m, rotation vector)
     emulator_obstacles:            # dry runs only: what the emulator puts in the unknown region
       - {center: [0.6, 0.1, 0.5], half_extents: [0.05, 0.05, 0.05]}
 
-`load_scene` validates it before anything moves: joint limits of q_start / q_goal, the
-workspace (`RTDEConfig`'s box and reach) at both, the unknown region inside the workspace,
-and neither configuration colliding with a known box (the robot's collision spheres against
-the boxes' exact signed distance).
+`load_scene` validates it before anything moves: the YAML itself (a syntax error names the
+file and line), joint limits of q_start / q_goal, the workspace (the backend's `RTDEConfig`
+box and reach) at both, the unknown region inside the workspace, and neither configuration
+colliding with a known box (the robot's collision spheres against the boxes' exact signed
+distance). `tool` is what `backend=rtde`'s pre-flight compares with the controller's payload
+and TCP (`blindjax.robot.tool.Tool`): the arm does not move when they differ.
 """
 
 from __future__ import annotations
@@ -27,14 +33,17 @@ import numpy as np
 import yaml
 
 from blindjax import resources
+from blindjax.errors import ConfigError
 from blindjax.hardware.config import RTDEConfig
-from blindjax.hardware.rtde_backend import PathRefused, check_path
+from blindjax.hardware.limits import PathRefused, check_path
 from blindjax.planning.task import Task
 from blindjax.robot import link_spheres, ur10e
+from blindjax.robot.tool import Tool
 from blindjax.world import primitives as prim
 from blindjax.world.distance import distance_field
 
 SCENE_DIR = resources.scene_dir()
+FIELDS = ("domain", "known", "unknown", "q_start", "q_goal", "tool", "emulator_obstacles")
 
 
 class SceneError(ValueError):
@@ -44,8 +53,9 @@ class SceneError(ValueError):
 @dataclasses.dataclass(frozen=True)
 class HardwareScene:
     """domain: str. known: tuple of boxes {center (3,), half_extents (3,)}. unknown_lo/hi:
-    (3,) the unknown region's corners. q_start, q_goal: (6,). emulator_obstacles: boxes.
-    source: the file it came from."""
+    (3,) the unknown region's corners. q_start, q_goal: (6,). tool: the declared payload and
+    TCP (`Tool`; a bare flange when the file has none). emulator_obstacles: boxes. source: the
+    file it came from."""
 
     domain: str
     known: tuple
@@ -55,6 +65,7 @@ class HardwareScene:
     q_goal: tuple
     emulator_obstacles: tuple = ()
     source: str = ""
+    tool: Tool = Tool()
 
     def known_primitives(self) -> prim.Primitives:
         if not self.known:
@@ -89,6 +100,31 @@ def _boxes(src, data, key):
     return tuple(out)
 
 
+def parse_yaml(path) -> dict:
+    """The mapping in YAML file `path`; SceneError naming the file and line of a syntax error."""
+    try:
+        data = yaml.safe_load(pathlib.Path(path).read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
+        problem = getattr(err, "problem", None) or str(err)
+        raise SceneError(f"{where}: malformed YAML: {problem}") from None
+    return data or {}
+
+
+def _tool(src, data) -> Tool:
+    spec = data.get("tool") or {}
+    if not isinstance(spec, dict):
+        raise SceneError(f"{src}: 'tool' must be a mapping of payload_kg, cog and tcp")
+    unknown = sorted(set(spec) - {"payload_kg", "cog", "tcp"})
+    if unknown:
+        raise SceneError(f"{src}: tool.{unknown[0]} is not a tool field (payload_kg, cog, tcp)")
+    try:
+        return Tool(**spec)
+    except (ConfigError, TypeError) as err:
+        raise SceneError(f"{src}: tool.{getattr(err, 'field', '')}: {err}") from None
+
+
 def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareScene:
     """The validated scene (module docstring) of a YAML file, of a name in `conf/scene/`, or of
     an already-parsed mapping (the runner's `scene=<name>`); SceneError otherwise."""
@@ -103,15 +139,20 @@ def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareSc
             p = SCENE_DIR / f"{path}.yaml"
         if not p.is_file():
             raise SceneError(f"scene file {src} does not exist (nor {SCENE_DIR}/{src}.yaml)")
-        data = yaml.safe_load(p.read_text()) or {}
+        src = str(p)
+        data = parse_yaml(p)
     if not isinstance(data, dict):
         raise SceneError(f"{src}: the scene must be a mapping")
+    unknown_keys = sorted(set(data) - set(FIELDS) - {"name"})
+    if unknown_keys:  # a misspelt `tool:` would otherwise declare a bare flange
+        raise SceneError(f"{src}: '{unknown_keys[0]}' is not a scene field (fields: {', '.join(FIELDS)})")
     unknown = data.get("unknown") or {}
     scene = HardwareScene(
         domain=str(data.get("domain", "shelf")), known=_boxes(src, data, "known"),
         unknown_lo=_vector(src, unknown, "lo", 3), unknown_hi=_vector(src, unknown, "hi", 3),
         q_start=_vector(src, data, "q_start", 6), q_goal=_vector(src, data, "q_goal", 6),
-        emulator_obstacles=_boxes(src, data, "emulator_obstacles"), source=src)
+        emulator_obstacles=_boxes(src, data, "emulator_obstacles"), source=src,
+        tool=_tool(src, data))
     lo, hi = np.asarray(scene.unknown_lo), np.asarray(scene.unknown_hi)
     if not np.all(lo < hi):
         raise SceneError(f"{src}: unknown.lo {list(lo)} must be below unknown.hi {list(hi)}")
@@ -122,7 +163,7 @@ def load_scene(path, robot=None, limits: RTDEConfig | None = None) -> HardwareSc
     for name in ("q_start", "q_goal"):
         q = np.asarray(getattr(scene, name))
         try:
-            check_path(robot, limits, np.stack([q, q]))
+            check_path(robot, limits, np.stack([q, q]), scene.tool)
         except PathRefused as err:
             raise SceneError(f"{src}: {name} {list(q)} is refused: {err}") from None
         if known.n:
@@ -163,4 +204,4 @@ def scene_task(scene: HardwareScene, grid):
     return task, tuple(int(x) for x in lo), tuple(int(x) for x in n)
 
 
-__all__ = ["HardwareScene", "SceneError", "load_scene", "scene_task"]
+__all__ = ["FIELDS", "HardwareScene", "SceneError", "load_scene", "parse_yaml", "scene_task"]

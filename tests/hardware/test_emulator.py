@@ -97,3 +97,23 @@ def test_movej_and_stopj_through_the_control_interface(emulator):
         c.stopScript()
         c.disconnect()
         r.disconnect()
+
+
+def test_a_default_receive_interface_gets_every_variable_it_asks_for(emulator):
+    # what a user's own ur-rtde script does: RTDEReceiveInterface(host), no variable list
+    host, emu = emulator
+    r = rtde_receive.RTDEReceiveInterface(host)
+    try:
+        np.testing.assert_allclose(r.getActualQ(), emu.snapshot()["q"], atol=1e-3)  # at rest
+        assert r.getPayload() == 0.0 and list(r.getPayloadCog()) == [0.0, 0.0, 0.0]
+        assert r.getRobotMode() == protocol.ROBOT_RUNNING and r.getSafetyMode() == protocol.SAFETY_NORMAL
+    finally:
+        r.disconnect()
+
+
+def test_a_port_in_use_is_named_with_another_host_to_try(emulator):
+    from blindjax.hardware.emulator import ControllerEmulator
+
+    host, _ = emulator
+    with pytest.raises(OSError, match=rf"port 30004 on {re.escape(host)} is in use.*host=127\."):
+        ControllerEmulator(EmulatorConfig(host=host)).start()

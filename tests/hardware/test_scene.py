@@ -62,3 +62,34 @@ def test_scene_file_of_a_sampled_scene_gives_that_scenes_task():
     assert (offset, shape) == (sampled.unknown_offset, sampled.unknown_shape)
     np.testing.assert_array_equal(np.asarray(task.known_dist[0]) == 0, np.asarray(sampled.known_occupancy[0]))
     np.testing.assert_allclose(np.asarray(task.q_start[0]), np.asarray(sampled.q_start[0]), atol=1e-4)
+
+
+def test_malformed_yaml_names_the_file_and_line(tmp_path):
+    path = tmp_path / "scene.yaml"
+    path.write_text("domain: shelf\nq_start: [0.0, -1.57, 1.57\nq_goal: [0.6, -1.57, 1.57, -1.57, -1.57, 0.0]\n")
+    with pytest.raises(SceneError, match=rf"^{path}:3:\d+: malformed YAML"):
+        load_scene(path)
+
+
+def test_the_tool_is_declared_and_a_misspelt_field_is_refused(tmp_path):
+    from blindjax.robot.tool import Tool
+
+    assert load_scene(EXAMPLE).tool == Tool()  # no `tool:`: a bare flange
+    tool = {"payload_kg": 1.2, "cog": [0.0, 0.0, 0.05], "tcp": [0.0, 0.0, 0.15, 0.0, 0.0, 0.0]}
+    assert load_scene(_write(tmp_path, tool=tool)).tool == Tool(1.2, (0.0, 0.0, 0.05), (0.0, 0.0, 0.15, 0, 0, 0))
+    with pytest.raises(SceneError, match="'tools' is not a scene field"):
+        load_scene(_write(tmp_path, tools=tool))  # would otherwise declare a bare flange
+    with pytest.raises(SceneError, match="tool.mass is not a tool field"):
+        load_scene(_write(tmp_path, tool={"mass": 1.0}))
+    with pytest.raises(SceneError, match="tool.payload_kg"):
+        load_scene(_write(tmp_path, tool={"payload_kg": -2.0}))
+
+
+def test_the_scene_is_checked_against_the_backends_workspace_not_the_defaults(tmp_path):
+    from blindjax.hardware.config import RTDEConfig
+
+    load_scene(EXAMPLE)
+    wrist_z = np.asarray(link_frames(ur10e(), jnp.asarray(load_scene(EXAMPLE).q_start, jnp.float32)))[1:, 2, 3].min()
+    cell = RTDEConfig(workspace_lo=(-1.4, -1.4, float(wrist_z) + 0.01))  # a floor above a joint
+    with pytest.raises(SceneError, match="q_start .* is refused: .*leaves the workspace"):
+        load_scene(EXAMPLE, limits=cell)

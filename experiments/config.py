@@ -40,6 +40,7 @@ from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
 from blindjax import resources
 from blindjax.errors import ConfigError
+from blindjax.hardware.scene import parse_yaml
 from blindjax.loop import LoopConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
@@ -141,6 +142,7 @@ class Config:
     loop: LoopSchema = field(default_factory=LoopSchema)
     output_dir: str = "${hydra:runtime.output_dir}"
     scene: Any = None  # scene=<name>: conf/scene/<name>.yaml, a real scene (blindjax.hardware.scene)
+    scene_file: Optional[str] = None  # scene=PATH.yaml on the command line: a scene file by path
     robot: RobotSchema = field(default_factory=RobotSchema)
 
 
@@ -299,7 +301,17 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
         loop=_loop_config(cfg.loop), planner=_stage("planner", cfg.planner),
         backend=backend, contact=_stage("contact", cfg.contact),
         predictor=_stage("predictor", cfg.predictor),
-        scene=None if cfg.scene is None else _plain_mapping(cfg.scene))
+        scene=_scene(cfg))
+
+
+def _scene(cfg: DictConfig):
+    """The real scene's mapping: the `scene` group's content, or the file `scene_file` names
+    (its path kept as `name`, so that errors and the resume key name it); None for sampled
+    scenes."""
+    if cfg.scene_file is not None:
+        _check(cfg.scene is None, "scene_file", cfg.scene_file, "given without scene=<name> (one scene)")
+        return dict(parse_yaml(cfg.scene_file), name=str(cfg.scene_file))
+    return None if cfg.scene is None else _plain_mapping(cfg.scene)
 
 
 def resume_key(spec: RunSpec) -> dict[str, Any]:

@@ -6,22 +6,35 @@
 
 Each job writes trials.parquet in its output directory, one batch at a time; rerunning a job
 (same output directory) skips the trials it already holds.
+
+A real scene (`scene=<name>` or `scene=PATH.yaml`, `backend=rtde`): the backend connects and
+runs its pre-flight before anything is planned; the job directory's `hardware.json` records the
+signal log's path, the pre-flight and any fault. A trial that ends on a hardware fault, SIGINT
+or SIGTERM is stored with failure=hardware_<reason> and ends the job (a person must look at the
+arm): one line says what happened and whether the stop was sent and acknowledged, and the exit
+code is 3 for a fault, 128 + the signal for an interrupt, 1 for a refused pre-flight (no row).
 """
 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
+import pathlib
+import sys
 import time
-import traceback
 
 import hydra
 import jax
 import numpy as np
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax.hardware.scene import load_scene, scene_task
+from blindjax.hardware import HardwareFault, PathRefused, PreflightRefused, RTDEConfig
+from blindjax.hardware.scene import SCENE_DIR, SceneError, load_scene, parse_yaml, scene_task
 from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
@@ -31,6 +44,8 @@ from experiments.store import TrialStore
 
 MAX_ATTEMPTS = 20  # candidate scenes tried per scene index before giving up
 SOLVABLE_STEPS = 400  # search steps allowed to prove a scene solvable (deterministic budget)
+HARDWARE_RECORD = "hardware.json"  # a real scene's job: the log's path, pre-flight and fault
+FAULT_EXIT = 3
 
 
 def scene_seed(seed: int, index: int, attempt: int) -> int:
@@ -59,9 +74,12 @@ class Job:
         domain = scene_lib.get_domain(spec.domain)
         self.grid = domain.grid()
         offset, shape = domain.cabinet.unknown_offset, domain.cabinet.unknown_shape
-        self.hardware_task = None
+        self.hardware_task = self.scene = None
         if spec.scene is not None:  # a real scene (backend=rtde / replay): one trial at a time
-            self.hardware_task, offset, shape = scene_task(load_scene(spec.scene), self.grid)
+            # validated against the backend's own workspace and reach when it has them
+            limits = spec.backend.config if isinstance(spec.backend.config, RTDEConfig) else None
+            self.scene = load_scene(spec.scene, self.robot, limits)
+            self.hardware_task, offset, shape = scene_task(self.scene, self.grid)
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
         stage = lambda registry, s, *args: registry.make(s.name, *args, config=s.config)  # noqa: E731
         planner = stage(PLANNERS, spec.planner, self.grid, self.robot)
@@ -115,20 +133,68 @@ class Job:
         return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
                                            self.spec.domain_config)
 
-    def run_batch(self, indices: list[int], progress=None) -> list[dict]:
+    def connect(self):
+        """A real arm's backend: connect and run its pre-flight (before anything is planned)."""
+        if self.scene is not None and hasattr(self.executor, "connect"):
+            self.executor.connect(self.scene.tool)
+
+    def hardware_record(self, error: BaseException | None = None) -> dict | None:
+        """What `hardware.json` holds: the backend's summary and how the job ended."""
+        if not hasattr(self.executor, "summary"):
+            return None
+        record = self.executor.summary()
+        if error is not None:
+            record["ended"] = {"error": type(error).__name__, "message": str(error),
+                               "reason": getattr(error, "reason", None),
+                               "stop": getattr(error, "stop", None),
+                               "checks": getattr(error, "checks", None)}
+        return record
+
+    def run_hardware_trial(self, index: int, progress=None) -> tuple[list[dict], BaseException | None]:
+        """One trial of the real scene: (its row, the fault or interrupt that ended it or
+        None). A trial that ends on a fault is a result: its row holds failure=
+        hardware_<reason>, the iterations, execution time and path length executed so far."""
         t0 = time.perf_counter()
-        if self.hardware_task is not None:
-            if len(indices) != 1:
-                raise ValueError("scene= runs one trial at a time: batch_size=1")
-            seeds = [scene_seed(self.spec.seed, indices[0], 0)]
+        seeds = [scene_seed(self.spec.seed, index, 0)]
+        planned = {"iterations": 0, "plan_s": 0.0}
+
+        def count(it, stats):
+            planned["iterations"], planned["plan_s"] = it + 1, planned["plan_s"] + stats["plan_s"]
+            if progress is not None:
+                progress(it, stats)
+
+        try:
             m = self.loop.run(self.hardware_task, self.executor.world_of(None), np.asarray(seeds),
-                              progress=progress)
-        else:
-            seeds, scenes = self.scenes_for(indices)
-            tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
-            m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
-                              progress=progress)
-        wall = time.perf_counter() - t0
+                              progress=count)
+        except (HardwareFault, PathRefused, KeyboardInterrupt) as ended:
+            if isinstance(ended, KeyboardInterrupt):
+                self.executor.record_interrupt(ended)
+            stats = getattr(self.executor, "stats", {})
+            calls = stats.get("calls", 0) + 1  # the call that ended it
+            m = {k: np.zeros(1) for k in ("plan_s", "plan_wall_s", "exec_s", "pred_s", "contact_s",
+                                          "total_s", "path_length")}
+            m.update(success=np.zeros(1, bool), num_contacts=np.asarray([stats.get("contacts", 0)]),
+                     num_marked=np.zeros(1, np.int32), expansions=np.zeros(1, np.int64),
+                     num_iters=np.asarray([max(planned["iterations"], calls - 1)]),
+                     failure=np.asarray([f"hardware_{getattr(ended, 'reason', 'interrupted')}"]))
+            m["plan_s"][:] = m["plan_wall_s"][:] = planned["plan_s"]
+            m["exec_s"][:], m["path_length"][:] = stats.get("exec_s", 0.0), stats.get("path_length", 0.0)
+            m["total_s"] = m["plan_s"] + m["exec_s"]
+            return self._rows([index], seeds, m, time.perf_counter() - t0), ended
+        return self._rows([index], seeds, m, time.perf_counter() - t0), None
+
+    def run_batch(self, indices: list[int], progress=None) -> list[dict]:
+        """The rows of sampled scenes `indices` (a real scene: `run_hardware_trial`)."""
+        if self.hardware_task is not None:
+            raise ValueError("scene= runs one trial at a time: Job.run_hardware_trial")
+        t0 = time.perf_counter()
+        seeds, scenes = self.scenes_for(indices)
+        tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
+        m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
+                          progress=progress)
+        return self._rows(indices, seeds, m, time.perf_counter() - t0)
+
+    def _rows(self, indices, seeds, m, wall) -> list[dict]:
         s = self.spec
         rows = []
         for j, i in enumerate(indices):
@@ -147,23 +213,40 @@ class Job:
 
 
 def run_job(spec: RunSpec, progress: bool = True):
-    """Run (or resume) one job; returns the job's full trial table."""
+    """Run (or resume) one job; returns the job's full trial table. A real scene's trial that
+    ended on a fault or interrupt is stored, then its exception raised."""
     store = TrialStore(spec.output_dir, meta=resume_key(spec))
     done = store.done_indices()
     todo = [i for i in range(spec.n_scenes) if i not in done]
     if todo:
         job = Job(spec)
-        label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
-        with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
-                  unit="scene", disable=not progress) as bar:
-            batch_size = 1 if spec.scene is not None else spec.batch_size
-            for k in range(0, len(todo), batch_size):
-                batch = todo[k:k + batch_size]
-                store.append(job.run_batch(batch, progress=lambda it, st: bar.set_postfix(
+        ended = None
+        try:
+            job.connect()
+            _write_record(spec, job)
+            label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
+            with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
+                      unit="scene", disable=not progress) as bar:
+                report = lambda it, st: bar.set_postfix(  # noqa: E731
                     iteration=it + 1, active=st["active"], plan_s=f"{st['plan_s']:.2f}",
-                    plan_failed=st["plan_failed"])))
-                bar.update(len(batch))
-        getattr(job.executor, "close", lambda: None)()  # a real arm's connection
+                    plan_failed=st["plan_failed"])
+                batch_size = 1 if spec.scene is not None else spec.batch_size
+                for k in range(0, len(todo), batch_size):
+                    batch = todo[k:k + batch_size]
+                    if spec.scene is not None:
+                        rows, ended = job.run_hardware_trial(batch[0], progress=report)
+                    else:
+                        rows = job.run_batch(batch, progress=report)
+                    store.append(rows)
+                    bar.update(len(batch))
+                    if ended is not None:
+                        raise ended
+        except BaseException as err:
+            ended = err
+            raise
+        finally:
+            getattr(job.executor, "close", lambda: None)()  # a real arm's connection
+            _write_record(spec, job, ended)
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)
     print(f"{spec.domain} {spec.planner.name}+{spec.predictor.name}: "
@@ -171,16 +254,75 @@ def run_job(spec: RunSpec, progress: bool = True):
     return table
 
 
+def _write_record(spec: RunSpec, job: Job, ended: BaseException | None = None):
+    """The job directory's hardware.json (a real arm's backend only)."""
+    record = job.hardware_record(ended)
+    if record is None:
+        return
+    path = pathlib.Path(spec.output_dir) / HARDWARE_RECORD
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(record, indent=2, default=str) + "\n")
+    os.replace(tmp, path)
+
+
+EXPECTED = (HardwareFault, PathRefused, PreflightRefused, SceneError, ConnectionError)
+"""Errors a user of a real arm meets: said in one line, without a traceback."""
+
+
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
+    multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     try:
         run_job(to_spec(cfg))
-    except Exception:
-        # Hydra's multirun re-raises a job's error only after every other job has run: say it
-        # now, so a long sweep does not hide a broken job for hours.
-        traceback.print_exc()
+    except KeyboardInterrupt as err:  # SIGINT or SIGTERM during a real trial, or Ctrl-C
+        stop = getattr(err, "stop", "")
+        print(f"{err or 'interrupted'}" + (f"; {stop}" if stop else "") +
+              (f" (signal log: {err.log_dir})" if getattr(err, "log_dir", None) else ""),
+              file=sys.stderr, flush=True)
+        sys.exit(128 + getattr(err, "signum", 2))
+    except EXPECTED as err:
+        print(f"error: {err}", file=sys.stderr, flush=True)
+        sys.exit(FAULT_EXIT if isinstance(err, (HardwareFault, PathRefused)) else 1)
+    except Exception as err:
+        # Hydra prints the traceback once, in a multirun only after every other job has run:
+        # name the broken job now, so a long sweep does not hide it for hours.
+        if multirun:
+            print(f"job {HydraConfig.get().job.num} failed: {type(err).__name__}: {err}",
+                  file=sys.stderr, flush=True)
         raise
 
 
+def scene_arguments(argv: list[str]) -> list[str]:
+    """The command line with `scene=PATH.yaml` (a scene file named by path, as the scene
+    files' headers show) turned into `scene_file=ABSOLUTE_PATH`, and a malformed scene file
+    (by path or name) refused now, naming its file and line (SceneError) instead of in
+    Hydra's composition."""
+    out = []
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+~") != "scene" or not value or value == "null":
+            out.append(arg)
+            continue
+        names = value.split(",")
+        paths = [pathlib.Path(v) for v in names]
+        if all(p.suffix in (".yaml", ".yml") or len(p.parts) > 1 for p in paths):
+            for p in paths:
+                if not p.is_file():
+                    raise SceneError(f"scene file {p} does not exist")
+                parse_yaml(p)
+            out.append("scene_file=" + ",".join(str(p.resolve()) for p in paths))
+            continue
+        for name in names:
+            if (SCENE_DIR / f"{name}.yaml").is_file():
+                parse_yaml(SCENE_DIR / f"{name}.yaml")
+        out.append(arg)
+    return out
+
+
 if __name__ == "__main__":
+    try:
+        sys.argv[1:] = scene_arguments(sys.argv[1:])
+    except SceneError as err:
+        sys.exit(f"error: {err}")
     main()

@@ -68,10 +68,17 @@ mark in the partial map survived when it was made (`blindjax.loop.contact_marks`
 ADDED_COLUMNS = ("plan_wall_s", "contact_s", "num_marked")
 """Columns added after trial tables were first written: a file without them reads as null."""
 
-FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
+LOOP_FAILURES = ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
+# blindjax.hardware.faults.HARDWARE_FAILURES, spelt out (a test holds them equal): importing
+# blindjax.hardware here would pull JAX and MuJoCo into every reader of a trial table
+HARDWARE_FAILURES = tuple(f"hardware_{reason}" for reason in (
+    "protective_stop", "emergency_stop", "connection_lost", "watchdog", "program_stopped", "nan",
+    "timeout", "retract_contact", "path_refused", "interrupted", "terminated", "error"))
+FAILURES = LOOP_FAILURES + HARDWARE_FAILURES
 """Values of `failure` for a failed trial ('' for a success): `plan_timeout` is the planner's
 wall-clock limit, `plan_capacity` its node table filling up, `plan_budget` its deterministic
-expansion budget (`loop.plan_max_expansions`) spent."""
+expansion budget (`loop.plan_max_expansions`) spent; `hardware_<reason>` a real arm's trial
+that ended on a fault, SIGINT or SIGTERM (`blindjax.hardware.faults.FAULT_REASONS`)."""
 
 VARIANT_COLUMNS = ("domain", "planner", "predictor", "backend")
 TRIALS_FILE = "trials.parquet"

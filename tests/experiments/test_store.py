@@ -14,6 +14,7 @@ import pytest
 from experiments.store import (
     ADDED_COLUMNS,
     FAILURES,
+    LOOP_FAILURES,
     PARTS_DIR,
     SCHEMA,
     TRIALS_FILE,
@@ -203,15 +204,24 @@ def test_schema_violations_name_the_column(tmp_path, changes, column):
 
 
 def test_failure_kinds():
-    assert FAILURES == ("max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path",
-                        "error")
+    # imported here: writer.py imports this module, and must stay free of JAX (its stdout is read)
+    from blindjax.hardware.faults import HARDWARE_FAILURES
+
+    assert LOOP_FAILURES == ("max_iters", "plan_timeout", "plan_capacity", "plan_budget",
+                             "no_path", "error")
+    assert FAILURES == LOOP_FAILURES + HARDWARE_FAILURES
     rows = [trial(0, failure="plan_capacity"), trial(3, failure="plan_timeout"),
-            trial(4, success=False, failure="plan_budget")]
-    assert validate_rows(rows).column("failure").to_pylist() == ["plan_capacity", "plan_timeout",
-                                                                 "plan_budget"]
+            trial(4, success=False, failure="plan_budget"),
+            trial(5, success=False, failure="hardware_protective_stop"),
+            trial(6, success=False, failure="hardware_interrupted")]
+    assert validate_rows(rows).column("failure").to_pylist() == [
+        "plan_capacity", "plan_timeout", "plan_budget", "hardware_protective_stop",
+        "hardware_interrupted"]
+    with pytest.raises(ValueError, match="'failure' must be one of .*hardware_bogus"):
+        validate_rows([trial(0, success=False, failure="hardware_bogus")])
     # the loop's labels are the store's
-    from blindjax.loop import FAILURES as LOOP_FAILURES
-    assert set(LOOP_FAILURES) == set(FAILURES) | {""}
+    from blindjax.loop import FAILURES as LOOP_LABELS
+    assert set(LOOP_LABELS) == set(LOOP_FAILURES) | {""}
 
 
 def test_plan_wall_s_follows_plan_s():

@@ -32,10 +32,9 @@ def test_a_trial_detects_localizes_retracts_replans_and_reaches_the_goal(tmp_pat
         proc = subprocess.run(
             [sys.executable, "-m", "experiments.run", "~experiment", "domain=shelf", "backend=rtde",
              f"robot.host={host}", f"scene={SCENE}", "contact=cpf", "n_scenes=1",
-             f"backend.log_dir={tmp_path / 'logs'}", f"hydra.run.dir={tmp_path / 'run'}",
-             # the trial, not the CPU's speed, is under test: on a busy 2-core CPU one plan
-             # can take longer than the paper's 5 s
-             "loop.plan_timeout_s=60"],
+             # the paper's 5 s planning limit ran out on the shared 2-core CPU (plan_timeout)
+             "loop.plan_timeout_s=60",
+             f"backend.log_dir={tmp_path / 'logs'}", f"hydra.run.dir={tmp_path / 'run'}"],
             cwd=ROOT, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     trial = pq.read_table(tmp_path / "run" / "trials.parquet").to_pylist()
@@ -50,7 +49,8 @@ def test_a_trial_detects_localizes_retracts_replans_and_reaches_the_goal(tmp_pat
     kinds = [e["kind"] for e in events]
     assert kinds.count("detected") == kinds.count("retracted") == trial["num_contacts"]
     # one call per iteration, after the loop's first move from q_start to its lattice vertex
-    assert kinds.count("call") == trial["num_iters"] + 1 and kinds[-2:] == ["reached", "missed_samples"]
+    assert kinds.count("call") == trial["num_iters"] + 1
+    assert kinds[-3:] == ["reached", "missed_samples", "program_stopped"]
     assert np.all(np.isfinite(samples["r"]))
     # offline: the observer re-run on the Parquet log detects on the same calls
     calls = replay_log(log, ur10e(), ReplayConfig(log=str(log)))

@@ -56,3 +56,9 @@ class ConfigError(ValueError):
 
 def config_error(field: str, value, need: str) -> ConfigError:
     return ConfigError(field, value, need)
+
+
+def require(config, ok: bool, field: str, need: str) -> None:
+    """Raise `config_error` for config.field unless ok (a settings dataclass's checks)."""
+    if not ok:
+        raise config_error(field, getattr(config, field), need)

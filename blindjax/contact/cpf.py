@@ -57,7 +57,6 @@ from blindjax import errors
 from blindjax.contact import link_estimator
 from blindjax.contact.estimate import ContactEstimate
 from blindjax.contact.nnls import MAX_RAYS, cone_rays, dot_last, nnls
-from blindjax.errors import config_error
 from blindjax.robot import params
 from blindjax.sim.execution import Execution
 from blindjax.world.grid import VoxelGrid, check_grid
@@ -109,9 +108,7 @@ class CPFConfig:
     link_estimator_floor: float = 0.1
 
     def __post_init__(self):
-        def need(ok, field, what):
-            if not ok:
-                raise config_error(field, getattr(self, field), what)
+        need = functools.partial(errors.require, self)
 
         def whole(v, low, high=None):
             return (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low

@@ -27,6 +27,7 @@ prior(link) = floor + (1 − floor) p_link from the learned link estimator, or 1
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import jax
@@ -44,7 +45,6 @@ from blindjax.contact.cpf import (
 )
 from blindjax.contact.estimate import ContactEstimate
 from blindjax.contact.nnls import MAX_RAYS
-from blindjax.errors import config_error
 from blindjax.sim.execution import Execution
 from blindjax.world.grid import VoxelGrid, check_grid
 
@@ -77,9 +77,7 @@ class PosteriorConfig:
     link_estimator_floor: float = 0.1
 
     def __post_init__(self):
-        def need(ok, field, what):
-            if not ok:
-                raise config_error(field, getattr(self, field), what)
+        need = functools.partial(errors.require, self)
 
         need(math.isfinite(self.mu) and self.mu >= 0, "mu", ">= 0")
         need(isinstance(self.n_rays, int) and 3 <= self.n_rays <= MAX_RAYS, "n_rays",

@@ -1,6 +1,11 @@
 """Shared fixtures."""
 
+import atexit
+import contextlib
+import fcntl
 import os
+import shutil
+import tempfile
 
 import pytest
 from hypothesis import settings
@@ -13,6 +18,47 @@ settings.load_profile("blindjax")
 # Offscreen MuJoCo rendering through EGL (Mesa on the development machines); must be set before
 # the first `import mujoco`. A machine without EGL still runs everything but the render test.
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+# One XLA compilation cache for the whole session: many tests, and the experiment runs they start
+# as subprocesses, compile the same loop; the first compile is written, the others read it. Set in
+# the environment before jax is imported, so subprocesses and xdist workers (which inherit it from
+# the process that made it) share the directory; the process that made it removes it at exit.
+if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
+    _cache = tempfile.mkdtemp(prefix="blindjax-test-xla-cache-")
+    os.environ["JAX_COMPILATION_CACHE_DIR"] = _cache
+    os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+    atexit.register(shutil.rmtree, _cache, ignore_errors=True)
+
+# The suite runs on xdist workers (pyproject's addopts). Tests marked `quiet_cpu` (the arm
+# emulator's real-time 500 Hz loop, motion timeouts, braking times measured on the wall clock)
+# run alone: a readers-writer lock over files shared by the workers, taken around each test's
+# whole protocol (its fixtures' setup included). The turnstile keeps a stream of ordinary tests
+# from starving a waiting quiet one.
+if "BLINDJAX_TEST_LOCKS" not in os.environ:
+    _locks = tempfile.mkdtemp(prefix="blindjax-test-locks-")
+    os.environ["BLINDJAX_TEST_LOCKS"] = _locks
+    atexit.register(shutil.rmtree, _locks, ignore_errors=True)
+
+
+@contextlib.contextmanager
+def _cpu_lock(exclusive: bool):
+    root = os.environ["BLINDJAX_TEST_LOCKS"]
+    with open(os.path.join(root, "turnstile"), "a") as turn, open(os.path.join(root, "cpu"), "a") as cpu:
+        fcntl.flock(turn, fcntl.LOCK_EX)
+        fcntl.flock(cpu, fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH)
+        fcntl.flock(turn, fcntl.LOCK_UN)
+        try:
+            yield
+        finally:
+            fcntl.flock(cpu, fcntl.LOCK_UN)
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    if "PYTEST_XDIST_WORKER" not in os.environ:
+        return (yield)
+    with _cpu_lock(item.get_closest_marker("quiet_cpu") is not None):
+        return (yield)
 
 
 @pytest.fixture

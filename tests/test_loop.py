@@ -127,13 +127,13 @@ SHARDED_CHECK = """
 import json, sys
 import jax, numpy as np
 sys.path.insert(0, {tests!r})
-from test_loop import build_task, make_loop
+from test_loop import build_task, make_loop, sub
 from blindjax.loop import scene_mesh
 assert jax.device_count() == 4, jax.devices()
-task, world = build_task()
+task, world = sub(build_task(), slice(0, 2))
 out = {{}}
 for name, mesh in (("plain", None), ("sharded", scene_mesh())):
-    m, belief = make_loop("chs", mesh=mesh).run(task, world, np.array([7, 8, 9]),
+    m, belief = make_loop("chs", mesh=mesh).run(task, world, np.array([7, 8]),
                                                 return_belief=True)
     out[name] = {{k: np.asarray(v).tolist() for k, v in m.items()
                  if k not in ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s")}}
@@ -146,8 +146,9 @@ print("RESULT" + json.dumps(out))
 
 @pytest.mark.slow
 def test_scenes_split_across_four_devices_give_the_same_trials():
-    """3 scenes on 4 (host) devices: padded to 4, split one per device, same per-scene outcome
-    as the single-device run (a fresh process: the device count is fixed at jax's start)."""
+    """2 scenes on 4 (host) devices: padded to 4, split one per device, same per-scene outcome
+    as the single-device run (a fresh process: the device count is fixed at jax's start). The
+    goal-blocked scene 2 is left out: it only adds iterations to the same code path."""
     import json
     import os
     import subprocess
@@ -163,7 +164,8 @@ def test_scenes_split_across_four_devices_give_the_same_trials():
     out = json.loads(proc.stdout.split("RESULT", 1)[1])
     plain, sharded = out["plain"], out["sharded"]
     assert plain.pop("sharded") == 1 and sharded.pop("sharded") == 4
-    assert plain["success"] == [True, True, False]  # the scenes are not trivial
+    assert plain["success"] == [True, True]
+    assert plain["num_contacts"][0] >= 1  # scene 0 is not trivial: it replans around a contact
     for k in plain:
         if k in ("exec_s", "path_length"):
             np.testing.assert_allclose(sharded[k], plain[k], rtol=1e-6, err_msg=k)

@@ -116,8 +116,9 @@ def test_settings_take_presets_and_overrides():
 
 @pytest.mark.slow
 def test_first_plan_outcomes():
-    """~2 min on a CPU. With only the valve in the cabinet Ŵ's first plan reaches the goal."""
+    """With only the valve in the cabinet Ŵ's first plan reaches the goal (a chunk of the 2
+    scenes, not the CPU's default 8 with copies, and a smaller node table: the same code path)."""
     rec = scene_stats.report("empty", n_scenes=2, preset="v1", seed=0, plan=True,
-                             plan_timeout_s=120.0)
+                             plan_timeout_s=120.0, capacity=2 ** 16, chunk=2)
     assert rec["per_scene"]["first_plan"] == ["success", "success"]
     assert rec["summary"]["first_plan_success"] == 1.0

@@ -16,6 +16,8 @@ import rtde_receive  # noqa: E402
 from blindjax.hardware import control_script, protocol  # noqa: E402
 from blindjax.hardware.emulator import EmulatorConfig, EmulatorProcess, free_loopback_host  # noqa: E402
 
+pytestmark = pytest.mark.quiet_cpu  # the emulator runs in real time
+
 Q_START = (0.0, -1.57, 1.57, -1.57, -1.57, 0.0)
 
 

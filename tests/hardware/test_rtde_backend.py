@@ -26,6 +26,8 @@ from blindjax.robot import link_frames, ur10e  # noqa: E402
 from blindjax.robot.tool import Tool  # noqa: E402
 from blindjax.world.grid import VoxelGrid  # noqa: E402
 
+pytestmark = pytest.mark.quiet_cpu  # the emulator runs in real time
+
 Q0 = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
 ROBOT = ur10e()
 GRID = VoxelGrid.create([-1.0, -1.0, -0.2], [10, 10, 10], 0.2)

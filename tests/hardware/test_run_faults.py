@@ -20,6 +20,8 @@ from blindjax.hardware.scene import load_scene  # noqa: E402
 from blindjax.hardware.signal_log import read_log  # noqa: E402
 from experiments.store import TrialStore  # noqa: E402
 
+pytestmark = pytest.mark.quiet_cpu  # the emulator runs in real time
+
 ROOT = pathlib.Path(__file__).resolve().parents[2]
 SCENE = "emulator_shelf_seed1"  # a scene the shelf domain's grid holds (the end-to-end test's)
 MOTIONS = {"movej", "stopj", "servoj", "speedj", "movel"}

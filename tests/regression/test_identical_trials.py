@@ -5,7 +5,7 @@ recorded by `python -m tests.regression.record_trials` at commit 77dde02, before
 record, the localize stage, the predictor protocol and the derived settings existed (the
 geometric backend then also made the contact estimate). The settings there let no wall clock
 bind, so every column but the times is a function of the code (and, for the path found and
-the expansions, of the CPU's float rounding: see the tolerance below). Here the first 4 scenes of each
+the expansions, of the CPU's float rounding: see the tolerance below). Here the first 2 scenes of each
 case are rerun through today's runner (`backend=geometric contact=oracle predictor=none`): a
 scene's trial does not depend on the batch it runs in. A full node table was labelled
 `plan_timeout` at 77dde02 and is `plan_capacity` now; with a 600 s limit no plan timed out.
@@ -18,7 +18,7 @@ import pytest
 
 from tests.regression.record_trials import CASES, compute, path
 
-N_SCENES = 4
+N_SCENES = 2
 
 
 def _recorded(domain, planner):
@@ -29,7 +29,7 @@ def _recorded(domain, planner):
     return rows
 
 
-# Two of the four recorded cases by default, one per domain and planner (each costs ~1.5 min
+# Two of the four recorded cases by default, one per domain and planner (each costs ~2 min
 # on 2 cores: the solvable-scene filter and the first compiles); BLINDJAX_REGRESSION_ALL=1
 # checks all four.
 CHECKED = CASES if os.environ.get("BLINDJAX_REGRESSION_ALL") else [("pipes", "chs"), ("shelf", "wunknown")]

@@ -20,13 +20,13 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 
 import blindjax.robot as robot_lib
 from blindjax.contact import OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, task_of
 from blindjax.planning.chs import CHS
 from blindjax.sim import MjxBackend
+from blindjax.sim.mjx_import import mjx
 from blindjax.sim.mjx_scene import with_scene
 from blindjax.world import scenes as scene_lib
 from experiments.bench import write_bench

@@ -44,7 +44,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
 import blindjax.robot as robot_lib
 from blindjax import errors
@@ -52,6 +51,7 @@ from blindjax.errors import config_error
 from blindjax.robot import dynamics, params
 from blindjax.robot import observer as obs
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
+from blindjax.sim.mjx_import import mjx
 from blindjax.sim.mjx_scene import (
     SceneGeoms,
     SlotCounts,

@@ -24,10 +24,10 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from flax import struct
-from mujoco import mjx
 
 from blindjax.errors import config_error
 from blindjax.robot.dynamics import scaled_arm
+from blindjax.sim.mjx_import import mjx
 from blindjax.world.primitives import BOX, CAPSULE, CYLINDER, KIND_NAMES
 
 PARK = 50.0  # m: unused slots sit here (the arm reaches 1.3 m)

@@ -32,6 +32,10 @@ devices: null      # split each batch's scenes across this many local devices (n
 output_dir: ${hydra:runtime.output_dir}
 
 hydra:
+  job_logging:
+    loggers:   # libraries' INFO chatter (orbax's checkpoint steps, jax's absent-TPU probe) stays out
+      absl: {level: WARNING}
+      jax._src.xla_bridge: {level: WARNING}
   callbacks:
     table:
       _target_: experiments.callbacks.PrintTable   # prints Table I when a sweep ends

@@ -276,3 +276,29 @@ def test_resume_key_ignores_what_may_change_on_resume():
     key = C.resume_key(a)
     assert key["planner"]["name"] == "chs" and "output_dir" not in key
     assert key["backend"] == {"name": "geometric", "config": dataclasses.asdict(GeometricConfig())}
+
+
+LOGGING_CHECK = """
+import logging, logging.config
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+from experiments.config import CONFIG_DIR
+with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+    cfg = compose("config", return_hydra_config=True)
+job = OmegaConf.to_container(cfg.hydra.job_logging, resolve=False)
+job["handlers"] = {"console": job["handlers"]["console"]}  # not the run directory's log file
+job["root"]["handlers"] = ["console"]
+logging.config.dictConfig(job)
+logging.getLogger("absl").info("orbax: Found 0 checkpoint steps")
+logging.getLogger("jax._src.xla_bridge").info("Unable to initialize backend 'tpu'")
+logging.getLogger("absl").warning("a real warning")
+logging.getLogger("experiments.run").info("our own progress")
+"""
+
+
+def test_the_job_logging_keeps_library_info_out_and_our_own_in():
+    proc = subprocess.run([sys.executable, "-c", LOGGING_CHECK], capture_output=True, text=True,
+                          check=True, timeout=120)
+    err = proc.stdout + proc.stderr  # Hydra's console handler writes to stdout
+    assert "our own progress" in err and "a real warning" in err  # the check can fail
+    assert "checkpoint steps" not in err and "tpu" not in err

@@ -217,6 +217,14 @@ def _plain(value):
     return value
 
 
+class SettingError(ConfigError):
+    """A setting refused here, its message naming the config key (`group.key=value: ...`)."""
+
+    def __init__(self, key: str, value, need: str, message: str | None = None):
+        super().__init__(key, value, need)
+        self.args = (message or f"config key {key}={value!r}: must be {need}",)
+
+
 def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = None,
            **extra):
     """`cls(**values of node)`, with ConfigError turned into an error naming the config key."""
@@ -225,14 +233,14 @@ def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = N
     allowed = set(keys) | {"name"}
     unknown = sorted(set(node.keys()) - allowed)
     if unknown:  # only reachable through `+key=value`, which bypasses the schema
-        raise ValueError(f"unknown config key {prefix}.{unknown[0]} "
-                         f"(known: {', '.join(sorted(allowed))})")
+        raise SettingError(f"{prefix}.{unknown[0]}", node[unknown[0]], "a known key", message=(
+            f"unknown config key {prefix}.{unknown[0]} (known: {', '.join(sorted(allowed))})"))
     values = {keys[k]: _plain(node[k]) for k in node.keys() if k in keys}  # `name` names the option
     try:
         return cls(**values, **extra)
     except ConfigError as e:
         key = {v: k for k, v in keys.items()}.get(e.field, e.field)
-        raise ValueError(f"config key {prefix}.{key}={e.value!r}: must be {e.need}") from e
+        raise SettingError(f"{prefix}.{key}", e.value, e.need) from e
 
 
 def _loop_config(node: DictConfig) -> LoopConfig:

@@ -33,6 +33,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
+from blindjax.errors import ConfigError
 from blindjax.hardware import HardwareFault, PathRefused, PreflightRefused, RTDEConfig
 from blindjax.hardware.scene import SCENE_DIR, SceneError, load_scene, parse_yaml, scene_task
 from blindjax.loop import Loop, Task, scene_mesh, task_of
@@ -281,7 +282,9 @@ def main(cfg: DictConfig) -> None:
               (f" (signal log: {err.log_dir})" if getattr(err, "log_dir", None) else ""),
               file=sys.stderr, flush=True)
         sys.exit(128 + getattr(err, "signum", 2))
-    except EXPECTED as err:
+    except EXPECTED + (ConfigError,) as err:
+        if isinstance(err, ConfigError) and os.environ.get("HYDRA_FULL_ERROR") == "1":
+            raise
         print(f"error: {err}", file=sys.stderr, flush=True)
         sys.exit(FAULT_EXIT if isinstance(err, (HardwareFault, PathRefused)) else 1)
     except Exception as err:

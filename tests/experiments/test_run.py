@@ -104,3 +104,17 @@ def test_devices_beyond_the_local_count_is_a_clear_error():
     assert R.job_mesh(1) is None
     with pytest.raises(ValueError, match=f"devices={n + 1}: only {n} local"):
         R.job_mesh(n + 1)
+
+
+def test_a_refused_setting_is_one_line_without_a_traceback_unless_asked():
+    cmd = [sys.executable, "-m", "experiments.run", "~experiment", "domain=empty", "contact=cpf",
+           "contact.n_particles=0"]
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 1
+    assert proc.stderr.strip().splitlines()[-1] == ("error: config key contact.n_particles=0: "
+                                                    "must be an int >= 1")
+    assert "Traceback" not in proc.stderr
+    full = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
+                          env={**env, "HYDRA_FULL_ERROR": "1"})
+    assert full.returncode != 0 and "Traceback" in full.stderr and "SettingError" in full.stderr

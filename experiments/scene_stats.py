@@ -275,7 +275,8 @@ def main(argv=None) -> int:
     ap.add_argument("--capacity", type=int, default=2 ** 18, help="node-table slots per plan")
     ap.add_argument("--chunk", type=int, default=None)
     ap.add_argument("--out", type=Path, default=None, help="the JSON path")
-    ap.add_argument("--figure", type=Path, default=None, help="the figure's path")
+    ap.add_argument("--figure", type=Path, default=None,
+                    help="the figure's path (default: beside --out, or results/figures/)")
     args = ap.parse_args(argv)
     preset = None if args.preset == "default" else args.preset
     record = report(args.domain, args.scenes, preset, args.seed,
@@ -285,7 +286,9 @@ def main(argv=None) -> int:
     out = args.out or OUT / f"{stem}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(record, indent=2) + "\n")
-    fig = figure(record, args.figure or FIGURES / f"scene_stats_{stem}.png")
+    # beside the JSON when --out names one: a run elsewhere leaves the checkout's figures alone
+    default_fig = out.with_suffix(".png") if args.out else FIGURES / f"scene_stats_{stem}.png"
+    fig = figure(record, args.figure or default_fig)
     print_summary(record)
     print(f"wrote {out} and {fig}")
     return 0

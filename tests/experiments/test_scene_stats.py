@@ -122,3 +122,14 @@ def test_first_plan_outcomes():
                              plan_timeout_s=120.0, capacity=2 ** 16, chunk=2)
     assert rec["per_scene"]["first_plan"] == ["success", "success"]
     assert rec["summary"]["first_plan_success"] == 1.0
+
+
+def test_out_elsewhere_puts_the_figure_beside_it_not_in_the_checkout(record, tmp_path):
+    before = set(scene_stats.FIGURES.glob("*")) if scene_stats.FIGURES.exists() else set()
+    out = tmp_path / "stats" / "pipes.json"
+    assert scene_stats.main(["--domain", "pipes", "--scenes", "2", "--seed", "5", "--no-plan",
+                             "--out", str(out)]) == 0
+    assert json.loads(out.read_text())["seeds"] == record["seeds"]
+    assert out.with_suffix(".png").stat().st_size > 1000
+    after = set(scene_stats.FIGURES.glob("*")) if scene_stats.FIGURES.exists() else set()
+    assert after == before

@@ -439,3 +439,16 @@ def test_settings_reach_the_generator_and_regenerate(pipes):
     one = sample_one("pipes", int(seeds[1]), cfg)
     for a, b in zip(jax.tree.leaves(one), jax.tree.leaves(scenes.take(1))):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_a_constrained_setting_gets_the_attempts_it_needs():
+    # The calibration's hardest pipes setting accepts ~8 % of attempts; this seed's first valid
+    # scene comes after its 32nd attempt, where sample_seeds used to give up (a 100-scene job of
+    # that setting then failed outright).
+    cfg = PipesConfig(clearance=0.0, direct_probability=0.0, max_blockers=8, blocker_points=12)
+    stats = {}
+    scenes = sample_seeds("pipes", [171908626], cfg, stats=stats)
+    assert scenes.n == 1 and stats["attempts"] > 32
+    with pytest.raises(RuntimeError, match="seed 171908626 produced no valid scene in 32 "
+                                           "attempts .* pass a larger max_attempts"):
+        sample_seeds("pipes", [171908626], cfg, max_attempts=32)

@@ -48,6 +48,10 @@ GOAL_ITERS, STEP_ITERS = 100, 20
 MAX_JOINT_STEP = 0.3    # rad between neighbouring witness configurations
 DIRECT_SAMPLES = 24     # samples of the straight joint path q_start -> q_goal given to populate
 BLOCKED_SAMPLES = 128   # samples of that path in the require_blocked test
+# Attempts per seed before sample_seeds gives up. The hardest calibration setting accepts 8 % of
+# attempts (pipes, clearance 0, 8 blockers of 12 points): 32 attempts left one seed in 16 without
+# a scene, 512 one in 1e19.
+MAX_ATTEMPTS = 512
 MIN_BATCH = 4           # smallest jitted batch (sample_one runs 4 attempts of its seed at once)
 MAX_CALLS_IN_FLIGHT = 8  # generator calls dispatched per round (each holds its grids on the device)
 DEVICE_FIELDS = ("occ",)  # generator outputs kept on the device (the grids: ~0.2 MB per attempt)
@@ -319,7 +323,7 @@ def _seeds_from_key(key, n: int) -> np.ndarray:
 
 
 def sample_seeds(domain: str, seeds, config=None, *, batch_size: int | None = None,
-                 max_attempts: int = 32, verbose: bool = False,
+                 max_attempts: int = MAX_ATTEMPTS, verbose: bool = False,
                  stats: dict | None = None) -> common.Scenes:
     """Scenes for explicit per-scene seeds (n,) uint32 (what `sample` draws from its key).
 
@@ -348,7 +352,9 @@ def sample_seeds(domain: str, seeds, config=None, *, batch_size: int | None = No
         if next_attempt[pending].max() >= max_attempts:
             bad = pending[next_attempt[pending] >= max_attempts][0]
             raise RuntimeError(f"domain {dom.name!r}: seed {seeds[bad]} produced no valid "
-                               f"scene in {max_attempts} attempts")
+                               f"scene in {max_attempts} attempts ({n - len(pending)} of {n} "
+                               f"seeds succeeded so far); the settings may be too constrained "
+                               f"to place a scene, or pass a larger max_attempts")
         # Fill whole batches: pending seeds in turn, each with its next attempts (a seed's
         # attempts keep their order, so the first valid one is the one kept). On an accelerator
         # each pending seed gets oversample() slots, and all the round's calls are dispatched

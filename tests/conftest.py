@@ -61,6 +61,31 @@ def pytest_runtest_protocol(item, nextitem):
         return (yield)
 
 
+# Seconds per test file in a full xdist run (2 cores, 2026-12-22, `--durations=0`, setup and call
+# summed), heaviest first. The workers take whole files (`--dist loadfile`) in collection order, so
+# the heavy files go first and the light ones fill in at the end (longest job first keeps the
+# last worker from running alone for minutes). A file not listed counts as light.
+FILE_SECONDS = {
+    "tests/test_loop.py": 435, "tests/experiments/test_run.py": 249,
+    "tests/world/test_scenes.py": 186, "tests/experiments/test_contact_eval.py": 164,
+    "tests/contact/test_cpf.py": 152, "tests/hardware/test_end_to_end.py": 143,
+    "tests/planning/test_search.py": 126, "tests/hardware/test_rtde_backend.py": 125,
+    "tests/robot/test_observer.py": 117, "tests/regression/test_identical_trials.py": 116,
+    "tests/occupancy/test_unet.py": 102, "tests/occupancy/test_diffusion.py": 89,
+    "tests/sim/test_mjx.py": 85, "tests/experiments/test_scene_stats.py": 81,
+    "tests/planning/test_costs.py": 72, "tests/contact/test_link_estimator.py": 64,
+    "tests/occupancy/test_learned.py": 59, "tests/occupancy/test_train.py": 47,
+    "tests/sim/test_mjx_scene.py": 46, "tests/test_packaging.py": 44,
+    "tests/contact/test_posterior.py": 43, "tests/contact/test_nnls.py": 43,
+    "tests/planning/test_hashtable.py": 38, "tests/hardware/test_run_faults.py": 37,
+}
+
+
+def pytest_collection_modifyitems(session, config, items):
+    # stable: a file's tests keep their order
+    items.sort(key=lambda item: -FILE_SECONDS.get(item.nodeid.split("::")[0], 0))
+
+
 @pytest.fixture
 def x64():
     """Enable jax float64 for one test and restore the previous setting afterwards.

@@ -85,8 +85,13 @@ def sub(task, idx):
 
 
 @pytest.fixture(scope="module")
-def chs_run(task):
-    return make_loop("chs").run(*task, np.array([7, 8, 9]))
+def chs_run_belief(task):
+    return make_loop("chs").run(*task, np.array([7, 8, 9]), return_belief=True)
+
+
+@pytest.fixture(scope="module")
+def chs_run(chs_run_belief):
+    return chs_run_belief[0]
 
 
 def test_outcomes_and_bookkeeping(chs_run):
@@ -131,24 +136,23 @@ from test_loop import build_task, make_loop, sub
 from blindjax.loop import scene_mesh
 assert jax.device_count() == 4, jax.devices()
 task, world = sub(build_task(), slice(0, 2))
-out = {{}}
-for name, mesh in (("plain", None), ("sharded", scene_mesh())):
-    m, belief = make_loop("chs", mesh=mesh).run(task, world, np.array([7, 8]),
-                                                return_belief=True)
-    out[name] = {{k: np.asarray(v).tolist() for k, v in m.items()
-                 if k not in ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s")}}
-    out[name]["z"] = np.asarray(belief.z).tolist()
-    out[name]["n_kappa"] = np.asarray(belief.n_kappa).tolist()
-    out[name]["sharded"] = len(belief.z.sharding.device_set)
+m, belief = make_loop("chs", mesh=scene_mesh()).run(task, world, np.array([7, 8]),
+                                                    return_belief=True)
+out = {{k: np.asarray(v).tolist() for k, v in m.items()}}
+out["z"] = np.asarray(belief.z).tolist()
+out["n_kappa"] = np.asarray(belief.n_kappa).tolist()
+out["sharded"] = len(belief.z.sharding.device_set)
 print("RESULT" + json.dumps(out))
 """
+TIMING = ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s")
 
 
 @pytest.mark.slow
-def test_scenes_split_across_four_devices_give_the_same_trials():
-    """2 scenes on 4 (host) devices: padded to 4, split one per device, same per-scene outcome
-    as the single-device run (a fresh process: the device count is fixed at jax's start). The
-    goal-blocked scene 2 is left out: it only adds iterations to the same code path."""
+def test_scenes_split_across_four_devices_give_the_same_trials(chs_run_belief):
+    """Scenes 0 and 1 on 4 (host) devices: padded to 4, split one per device, the same
+    per-scene outcome as this process's single-device run of all three (a fresh process: the
+    device count is fixed at jax's start). The goal-blocked scene 2 is left out: it only adds
+    iterations to the same code path."""
     import json
     import os
     import subprocess
@@ -161,12 +165,18 @@ def test_scenes_split_across_four_devices_give_the_same_trials():
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                           timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.split("RESULT", 1)[1])
-    plain, sharded = out["plain"], out["sharded"]
-    assert plain.pop("sharded") == 1 and sharded.pop("sharded") == 4
+    sharded = json.loads(proc.stdout.split("RESULT", 1)[1])
+    m, belief = chs_run_belief
+    plain = {k: np.asarray(v)[:2].tolist() for k, v in m.items()}
+    plain["z"] = np.asarray(belief.z)[:2].tolist()
+    plain["n_kappa"] = np.asarray(belief.n_kappa)[:2].tolist()
+    assert len(belief.z.sharding.device_set) == 1 and sharded.pop("sharded") == 4
     assert plain["success"] == [True, True]
     assert plain["num_contacts"][0] >= 1  # scene 0 is not trivial: it replans around a contact
+    assert set(sharded) == set(plain)
     for k in plain:
+        if k in TIMING:
+            continue
         if k in ("exec_s", "path_length"):
             np.testing.assert_allclose(sharded[k], plain[k], rtol=1e-6, err_msg=k)
         else:

@@ -57,7 +57,7 @@ def test_pyarrow_reads_each_dataset_whole(written):
 
 
 def test_pandas_reads_each_dataset_whole(written):
-    pd = pytest.importorskip("pandas")
+    import pandas as pd  # a test dependency: the claim is checked, never skipped
     path, rows = written
     samples = pd.read_parquet(path / "samples")
     assert len(samples) == N and list(samples.columns[:4]) == ["call", "edge", "phase", "t"]

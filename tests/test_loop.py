@@ -85,13 +85,22 @@ def sub(task, idx):
 
 
 @pytest.fixture(scope="module")
-def chs_run_belief(task):
-    return make_loop("chs").run(*task, np.array([7, 8, 9]), return_belief=True)
+def chs_run_progress(task):
+    """(metrics, belief, progress calls) of CHS on the three scenes."""
+    calls = []
+    m, belief = make_loop("chs").run(*task, np.array([7, 8, 9]), return_belief=True,
+                                     progress=lambda it, st: calls.append((it, dict(st))))
+    return m, belief, calls
 
 
 @pytest.fixture(scope="module")
-def chs_run(chs_run_belief):
-    return chs_run_belief[0]
+def chs_run_belief(chs_run_progress):
+    return chs_run_progress[:2]
+
+
+@pytest.fixture(scope="module")
+def chs_run(chs_run_progress):
+    return chs_run_progress[0]
 
 
 def test_outcomes_and_bookkeeping(chs_run):
@@ -183,12 +192,10 @@ def test_scenes_split_across_four_devices_give_the_same_trials(chs_run_belief):
             assert sharded[k] == plain[k], k
 
 
-def test_progress_reports_every_iteration(task):
-    calls = []
-    m = make_loop("chs", max_iters=3).run(*sub(task, slice(0, 2)), np.array([7, 8]),
-                                          progress=lambda it, st: calls.append((it, st)))
+def test_progress_reports_every_iteration(chs_run_progress):
+    m, _, calls = chs_run_progress
     assert [it for it, _ in calls] == list(range(int(m["num_iters"].max())))
-    assert calls[0][1]["active"] == 2 and calls[0][1]["plan_failed"] == 0
+    assert calls[0][1]["active"] == 3 and calls[0][1]["plan_failed"] == 0
     assert all(st["plan_s"] > 0 and st["iter_s"] >= st["plan_s"] for _, st in calls)
 
 

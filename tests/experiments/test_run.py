@@ -54,7 +54,8 @@ def test_rerun_skips_finished_trials_and_results_are_deterministic(first_run, tm
     before = rows(first_run)
     R.run_job(spec_for(first_run, "n_scenes=3", "batch_size=2"), progress=False)
     assert rows(first_run) == before  # nothing rerun, nothing duplicated
-    R.run_job(spec_for(tmp_path, "n_scenes=3", "batch_size=3"), progress=False)
+    # one scene per batch (the first run had 2 + 1): the batch a scene runs in changes nothing
+    R.run_job(spec_for(tmp_path, "n_scenes=3", "batch_size=1"), progress=False)
     again = rows(tmp_path)
     strip = lambda rs: [{k: v for k, v in r.items() if k not in TIMING} for r in rs]  # noqa: E731
     assert strip(again) == strip(before)  # same seed: same rows but the timing columns
@@ -91,12 +92,12 @@ def test_unregistered_stage_and_bad_override_are_clear_errors(tmp_path):
 def test_submitit_local_runs_a_two_job_sweep(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
     cmd = [sys.executable, "-m", "experiments.run", "-m", "~experiment", "domain=empty",
-           "planner=chs,cmax", "n_scenes=1", "hydra/launcher=submitit_local",
+           "seed=1,2", "n_scenes=1", "hydra/launcher=submitit_local",
            f"hydra.sweep.dir={tmp_path}", "hydra.launcher.timeout_min=20"]
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, timeout=1200)
     tables = sorted(tmp_path.rglob("trials.parquet"))
     assert len(tables) == 2
-    assert {rows(t.parent)[0]["planner"] for t in tables} == {"chs", "cmax"}
+    assert len({rows(t.parent)[0]["scene_seed"] for t in tables}) == 2  # each job its own seed
 
 
 def test_devices_beyond_the_local_count_is_a_clear_error():

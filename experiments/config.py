@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import pathlib
 import typing
 from dataclasses import dataclass, field
 from typing import Any, List, Optional
@@ -40,7 +41,7 @@ from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
 from blindjax import resources
 from blindjax.errors import ConfigError
-from blindjax.hardware.scene import parse_yaml
+from blindjax.hardware.scene import SceneError, parse_yaml
 from blindjax.loop import LoopConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
@@ -333,3 +334,39 @@ def resume_key(spec: RunSpec) -> dict[str, Any]:
     for name in ("output_dir", "n_scenes", "batch_size", "devices"):
         del key[name]
     return key
+
+
+def _config_dirs(argv: list[str]) -> list[pathlib.Path]:
+    """conf/ and the directories a command line adds to Hydra's search path (`--config-dir`,
+    `-cd`, `hydra.searchpath=[file://DIR,...]` or plain paths; `pkg://` entries are skipped)."""
+    dirs = [pathlib.Path(CONFIG_DIR)]
+    args = iter(argv)
+    for arg in args:
+        if arg in ("--config-dir", "-cd"):
+            dirs.append(pathlib.Path(next(args, ".")))
+        elif arg.startswith("--config-dir="):
+            dirs.append(pathlib.Path(arg.partition("=")[2]))
+        elif arg.lstrip("+").startswith("hydra.searchpath="):
+            for entry in arg.partition("=")[2].strip("[]").split(","):
+                entry = entry.strip().strip("'\"")
+                if entry.startswith("file://"):
+                    dirs.append(pathlib.Path(entry[len("file://"):]))
+                elif entry and "://" not in entry:
+                    dirs.append(pathlib.Path(entry))
+    return [d for d in dirs if d.is_dir()]
+
+
+class ConfigFileError(ValueError):
+    """A config file that Hydra would compose is malformed (the message names file and line)."""
+
+
+def check_config_yaml(argv: list[str]) -> None:
+    """Parse every YAML file that Hydra may compose for this command line, so that a malformed
+    one is refused in one line naming its file, line and column (ConfigFileError), not by the
+    YAML parser's traceback from inside Hydra's composition."""
+    for d in _config_dirs(argv):
+        for path in sorted(d.rglob("*.yaml")):
+            try:
+                parse_yaml(path)
+            except SceneError as err:
+                raise ConfigFileError(str(err)) from None

@@ -40,7 +40,14 @@ from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
-from experiments.config import CONFIG_DIR, RunSpec, resume_key, to_spec
+from experiments.config import (
+    CONFIG_DIR,
+    ConfigFileError,
+    RunSpec,
+    check_config_yaml,
+    resume_key,
+    to_spec,
+)
 from experiments.store import TrialStore
 
 MAX_ATTEMPTS = 20  # candidate scenes tried per scene index before giving up
@@ -326,6 +333,7 @@ def scene_arguments(argv: list[str]) -> list[str]:
 if __name__ == "__main__":
     try:
         sys.argv[1:] = scene_arguments(sys.argv[1:])
-    except SceneError as err:
+        check_config_yaml(sys.argv[1:])
+    except (SceneError, ConfigFileError) as err:
         sys.exit(f"error: {err}")
     main()

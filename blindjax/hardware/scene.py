@@ -108,6 +108,9 @@ def parse_yaml(path) -> dict:
         mark = getattr(err, "problem_mark", None)
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark is not None else str(path)
         problem = getattr(err, "problem", None) or str(err)
+        opened = getattr(err, "context_mark", None)
+        if opened is not None and getattr(err, "context", None):
+            problem += f" ({err.context} at line {opened.line + 1}, column {opened.column + 1})"
         raise SceneError(f"{where}: malformed YAML: {problem}") from None
     return data or {}
 

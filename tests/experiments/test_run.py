@@ -13,7 +13,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from experiments import run as R
-from experiments.config import CONFIG_DIR, to_spec
+from experiments.config import CONFIG_DIR, check_config_yaml, to_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 TIMING = {"plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices"}
@@ -119,3 +119,21 @@ def test_a_refused_setting_is_one_line_without_a_traceback_unless_asked():
     full = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300,
                           env={**env, "HYDRA_FULL_ERROR": "1"})
     assert full.returncode != 0 and "Traceback" in full.stderr and "SettingError" in full.stderr
+
+
+def test_a_malformed_config_file_is_one_line_naming_its_file_and_line(tmp_path):
+    (tmp_path / "planner").mkdir()
+    bad = tmp_path / "planner" / "bad.yaml"
+    bad.write_text("name: chs\nalpha: [1, 2\n")
+    want = (f"error: {bad}:3:1: malformed YAML: expected ',' or ']', but got '<stream end>' "
+            "(while parsing a flow sequence at line 2, column 8)")
+    for where in (["--config-dir", str(tmp_path)], [f"hydra.searchpath=[file://{tmp_path}]"]):
+        proc = subprocess.run([sys.executable, "-m", "experiments.run", "~experiment", *where,
+                               "planner=bad"], cwd=ROOT, capture_output=True, text=True,
+                              timeout=300)
+        assert proc.returncode == 1, proc.stderr
+        assert proc.stderr.strip().splitlines() == [want]
+    # a directory nobody named is not read, and a well-formed one passes
+    check_config_yaml(["planner=chs"])
+    bad.write_text("name: chs\nalpha: [1, 2]\n")
+    check_config_yaml(["--config-dir", str(tmp_path)])

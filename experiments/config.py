@@ -41,7 +41,7 @@ from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
 
 from blindjax import resources
 from blindjax.errors import ConfigError
-from blindjax.hardware.scene import SceneError, parse_yaml
+from blindjax.hardware.scene import parse_yaml
 from blindjax.loop import LoopConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
@@ -366,7 +366,4 @@ def check_config_yaml(argv: list[str]) -> None:
     YAML parser's traceback from inside Hydra's composition."""
     for d in _config_dirs(argv):
         for path in sorted(d.rglob("*.yaml")):
-            try:
-                parse_yaml(path)
-            except SceneError as err:
-                raise ConfigFileError(str(err)) from None
+            parse_yaml(path, error=ConfigFileError)

@@ -35,7 +35,7 @@ from tqdm import tqdm
 import blindjax.robot as robot_lib
 from blindjax.errors import ConfigError
 from blindjax.hardware import HardwareFault, PathRefused, PreflightRefused, RTDEConfig
-from blindjax.hardware.scene import SCENE_DIR, SceneError, load_scene, parse_yaml, scene_task
+from blindjax.hardware.scene import SceneError, load_scene, parse_yaml, scene_task
 from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
@@ -306,8 +306,8 @@ def main(cfg: DictConfig) -> None:
 def scene_arguments(argv: list[str]) -> list[str]:
     """The command line with `scene=PATH.yaml` (a scene file named by path, as the scene
     files' headers show) turned into `scene_file=ABSOLUTE_PATH`, and a malformed scene file
-    (by path or name) refused now, naming its file and line (SceneError) instead of in
-    Hydra's composition."""
+    named by path refused now, naming its file and line (SceneError) instead of in Hydra's
+    composition (one named by name is in conf/scene, which check_config_yaml parses)."""
     out = []
     for arg in argv:
         key, _, value = arg.partition("=")
@@ -323,9 +323,6 @@ def scene_arguments(argv: list[str]) -> list[str]:
                 parse_yaml(p)
             out.append("scene_file=" + ",".join(str(p.resolve()) for p in paths))
             continue
-        for name in names:
-            if (SCENE_DIR / f"{name}.yaml").is_file():
-                parse_yaml(SCENE_DIR / f"{name}.yaml")
         out.append(arg)
     return out
 

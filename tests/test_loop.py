@@ -94,11 +94,6 @@ def chs_run_progress(task):
 
 
 @pytest.fixture(scope="module")
-def chs_run_belief(chs_run_progress):
-    return chs_run_progress[:2]
-
-
-@pytest.fixture(scope="module")
 def chs_run(chs_run_progress):
     return chs_run_progress[0]
 
@@ -157,7 +152,7 @@ TIMING = ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s")
 
 
 @pytest.mark.slow
-def test_scenes_split_across_four_devices_give_the_same_trials(chs_run_belief):
+def test_scenes_split_across_four_devices_give_the_same_trials(chs_run_progress):
     """Scenes 0 and 1 on 4 (host) devices: padded to 4, split one per device, the same
     per-scene outcome as this process's single-device run of all three (a fresh process: the
     device count is fixed at jax's start). The goal-blocked scene 2 is left out: it only adds
@@ -175,7 +170,7 @@ def test_scenes_split_across_four_devices_give_the_same_trials(chs_run_belief):
                           timeout=1200)
     assert proc.returncode == 0, proc.stderr[-3000:]
     sharded = json.loads(proc.stdout.split("RESULT", 1)[1])
-    m, belief = chs_run_belief
+    m, belief, _ = chs_run_progress
     plain = {k: np.asarray(v)[:2].tolist() for k, v in m.items()}
     plain["z"] = np.asarray(belief.z)[:2].tolist()
     plain["n_kappa"] = np.asarray(belief.n_kappa)[:2].tolist()

@@ -100,8 +100,9 @@ def _boxes(src, data, key):
     return tuple(out)
 
 
-def parse_yaml(path) -> dict:
-    """The mapping in YAML file `path`; SceneError naming the file and line of a syntax error."""
+def parse_yaml(path, error: type[Exception] | None = None) -> dict:
+    """The mapping in YAML file `path`; `error` (default SceneError) naming the file, line and
+    column of a syntax error."""
     try:
         data = yaml.safe_load(pathlib.Path(path).read_text())
     except yaml.YAMLError as err:
@@ -111,7 +112,7 @@ def parse_yaml(path) -> dict:
         opened = getattr(err, "context_mark", None)
         if opened is not None and getattr(err, "context", None):
             problem += f" ({err.context} at line {opened.line + 1}, column {opened.column + 1})"
-        raise SceneError(f"{where}: malformed YAML: {problem}") from None
+        raise (error or SceneError)(f"{where}: malformed YAML: {problem}") from None
     return data or {}
 
 

@@ -254,19 +254,21 @@ def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, preset=No
 
 
 def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8):
-    """{domain: [(grid, Execution with contact)]} until n contacts are held over the domains.
+    """{domain: [(grid, Execution with contact)]} until each domain holds at least n contacts.
 
     Paths: the straight start-to-goal motion (scenes are blocked: it meets an obstacle) and,
     after the first round, the same with its inner vertices perturbed by N(0, 0.15²) rad,
     so that contacts fall on different links and points.
     """
     out = {d: [] for d in domains}
-    held, round_ = 0, 0
+    held, round_ = dict.fromkeys(domains, 0), 0
     rng = np.random.default_rng(seed)
     backends = {}
-    with tqdm(total=n, desc="mjx contacts", unit="contact") as bar:
-        while held < n:
+    with tqdm(total=n * len(domains), desc="mjx contacts", unit="contact") as bar:
+        while min(held.values()) < n:
             for d in domains:
+                if held[d] >= n:
+                    continue
                 grid = scene_lib.get_domain(d).grid()
                 if d not in backends:
                     backends[d] = MjxBackend(grid, robot)
@@ -289,8 +291,8 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
                 hit = np.flatnonzero(np.asarray(ex.contact) & (link >= 1) & (link <= 6))
                 if len(hit):
                     out[d].append((grid, jax.tree.map(lambda x, h=hit: x[h], ex)))
-                    held += len(hit)
-                    bar.update(len(hit))
+                    bar.update(min(len(hit), n - held[d]))
+                    held[d] += len(hit)
             round_ += 1
     return out
 
@@ -461,7 +463,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--source", choices=("loop", "uniform", "mjx"), default="loop")
     ap.add_argument("--contacts", type=int, default=200,
-                    help="contacts (uniform, mjx) or scenes per domain (loop)")
+                    help="contacts (uniform), contacts per domain (mjx) or scenes per domain (loop)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--batch", type=int, default=25, help="contacts (uniform) or scenes per batch")
     ap.add_argument("--particles", type=int, default=250)

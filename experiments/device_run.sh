@@ -11,6 +11,7 @@
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
 # Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place
 # (results.tgz, jax_cache.tgz and loose copies of the bench JSON come back in $OUT).
+# TABLE=0 (env): no Table I render at the end (calibration jobs share scenes across settings).
 # BATCH (env, default 200) sets the sweep's batch_size: a job stores each finished batch, so a
 # smaller batch loses less to a deadline (and gives each batched plan more steps in 5 s).
 # A sweep stage may carry a tag and extra overrides, DOMAIN/PLANNER@TAG:KEY=V,KEY=V, e.g.
@@ -63,7 +64,7 @@ for st in $STAGES; do
   esac
   echo "== $st: $(($(date +%s) - t0)) s"
 done
-python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
+[ "${TABLE:-1}" = 0 ] || python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
 kill "$copier" 2>/dev/null
 fresh
 # Files come back only under 16 MiB each: the compilation cache travels in its own archive.

@@ -25,6 +25,7 @@ remaining() { echo $((DEADLINE - ($(date +%s) - t_start))); }
 SWEEP=results/device/sweep
 mkdir -p "$SWEEP"
 N_ARGS=(--calibration-scenes "$CAL_N" --row-scenes "$ROW_N")
+[ -z "${EXTRA:-}" ] || N_ARGS+=(--extra "$EXTRA")  # overrides for every job, e.g. a budget
 jobs() {  # N STAGE...: device_run.sh over the stages, one after another or (PARALLEL=1) at once
   local n=$1; shift
   if [ "${PARALLEL:-0}" != 1 ]; then bash experiments/device_run.sh "$n" "$(remaining)" "$@"; return; fi

@@ -40,7 +40,7 @@ for st in "$@"; do
   if [ "$c" -lt 30 ]; then echo "skip $st: $(left) s left"; continue; fi
   t0=$(date +%s)
   case $st in
-    cpf) timeout "$(cap 90)" python3 -m experiments.bench_cpf --batches "${CPF_BATCHES:-1,256,4096}" 2>&1 | quiet 20 ;;
+    cpf) timeout "$(cap 150)" python3 -m experiments.bench_cpf --batches "${CPF_BATCHES:-1,256,4096}" 2>&1 | quiet 20 ;;
     step) timeout "$(cap 150)" python3 -m experiments.bench_mjx step --batches "${STEP_BATCHES:-1,200,1024}" 2>&1 | quiet 20 ;;
     iteration) timeout "$(cap 240)" python3 -m experiments.bench_mjx loop --batch "${ITER_BATCH:-200}" --iters 1 \
                  2>&1 | quiet 20 ;;

@@ -39,6 +39,7 @@ import numpy as np
 from flax import nnx
 
 from blindjax import resources
+from blindjax.checkpointing import restore_here
 from blindjax.contact.synthetic import SyntheticContacts
 from blindjax.errors import config_error
 from blindjax.robot import params
@@ -159,8 +160,6 @@ def save(path: str | Path, model: LinkMLP, config: LinkEstimatorConfig, metrics:
 def load(path: str | Path | None = None) -> LinkEstimator:
     """The estimator saved at `path` (None: the shipped checkpoint). A missing or unreadable
     checkpoint is a ValueError naming the file."""
-    import orbax.checkpoint as ocp
-
     path = checkpoint_path(path)
     cfg_file = path / "config.json"
     if not cfg_file.is_file() or not (path / "state").is_dir():
@@ -174,8 +173,7 @@ def load(path: str | Path | None = None) -> LinkEstimator:
     model = nnx.eval_shape(lambda: LinkMLP(config, nnx.Rngs(0)))
     graphdef, abstract = nnx.split(model, nnx.Param)
     try:
-        with ocp.StandardCheckpointer() as ckpt:
-            state = ckpt.restore(path / "state", abstract)
+        state = restore_here(path / "state", abstract)
     except Exception as e:
         raise ValueError(f"link-estimator checkpoint {path / 'state'} is unreadable or does "
                          f"not match {cfg_file}: {type(e).__name__}: {e}") from e

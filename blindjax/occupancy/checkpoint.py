@@ -20,6 +20,7 @@ import orbax.checkpoint as ocp
 from flax import nnx
 
 from blindjax import resources
+from blindjax.checkpointing import restore_here
 from blindjax.occupancy.kinds import get_kind
 
 REPO_ROOT = resources.SOURCE_ROOT
@@ -113,8 +114,8 @@ def load_model(path, kind: str, domain: str | None = None, shape=None):
     want = state.to_pure_dict()
     params_dir = path / "params"
     try:
-        with _quiet_orbax(), ocp.StandardCheckpointer() as ckpt:
-            got = ckpt.restore(params_dir)
+        with _quiet_orbax():
+            got = restore_here(params_dir)
     except Exception as err:  # orbax raises many types for a damaged directory
         raise CheckpointError(f"predictor checkpoint {params_dir} is missing or corrupt: "
                               f"{type(err).__name__}: {err}") from err

@@ -9,7 +9,10 @@
 # (ROWS=0: calibration only.)
 # 3. STATS=1: scene_stats of the chosen settings on 100 scenes per domain.
 # Every job runs at BATCH (default 100) scenes per batched loop call; PARALLEL=1 runs the jobs
-# of a step as concurrent processes on the one GPU (a batched search leaves most of it idle).
+# of a step as concurrent processes on the one GPU. Measured on an H100 (2026-12-22): six
+# concurrent 48-scene CHS jobs took 3.5 min to reach their first plan (the import, scene choice
+# and compiles of six processes at once) and three of them died in JAX; one job at a time is the
+# default for that reason.
 # What was made comes back in $OUT/results.tgz, with results/device/calibration.json.
 set -uo pipefail
 DEADLINE=${1:-570}
@@ -36,7 +39,11 @@ jobs() {  # N STAGE...: device_run.sh over the stages, one after another or (PAR
     pids+=($!)
   done
   wait "${pids[@]}"
-  for j in $(seq 1 "$i"); do grep -vE "^(jax|-rw|total|drw)" "/tmp/job$j/log" | tail -4; done
+  mkdir -p results/device/logs   # each job's whole log travels back in results.tgz
+  for j in $(seq 1 "$i"); do
+    cp "/tmp/job$j/log" "results/device/logs/job$j.log"
+    grep -vE "^(jax|-rw|total|drw)" "/tmp/job$j/log" | tail -4
+  done
 }
 cal=$(python3 -m experiments.calibrate todo "$SWEEP" calibration "${N_ARGS[@]}")
 if [ -n "$cal" ]; then

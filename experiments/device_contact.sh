@@ -5,7 +5,8 @@
 #   cpf        the filter's update at B = 1, 256, 4096          (experiments.bench_cpf)
 #   step       MJX steps/s and control lane-steps/s at B = 1, 200, 1024 (experiments.bench_mjx)
 #   iteration  one plan–execute iteration with backend=mjx at B = 200     (experiments.bench_mjx)
-#   accuracy   contact_eval --source mjx, CONTACTS (default 300) per domain at batch 200
+#   accuracy   contact_eval --source mjx, CONTACTS (default 300) per domain at batch ACC_BATCH
+#              (200), one run per domain (ACC_DOMAINS), ACC_VARIANTS a subset of the refinements
 #   DOMAIN/PLANNER/CONTACT   a backend=mjx job (PARALLEL=1: all such jobs at once) of ROW_N (default 100) scenes at BATCH (default
 #              100) into results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT (resumes: finished
 #              batches are skipped)
@@ -44,8 +45,12 @@ for st in "$@"; do
     step) timeout "$(cap 150)" python3 -m experiments.bench_mjx step --batches "${STEP_BATCHES:-1,200,1024}" 2>&1 | quiet 20 ;;
     iteration) timeout "$(cap 240)" python3 -m experiments.bench_mjx loop --batch "${ITER_BATCH:-200}" --iters 1 \
                  2>&1 | quiet 20 ;;
-    accuracy) timeout "$c" python3 -m experiments.contact_eval --source mjx \
-                --contacts "${CONTACTS:-300}" --batch "${ACC_BATCH:-200}" --out results/contact 2>&1 | quiet 40 ;;
+    accuracy)  # one run per domain, so a deadline keeps the domains already done
+      for d in ${ACC_DOMAINS:-pipes shelf}; do
+        timeout "$(cap 600)" python3 -m experiments.contact_eval --source mjx --domains "$d" \
+          --contacts "${CONTACTS:-300}" --batch "${ACC_BATCH:-200}" --out results/contact \
+          ${ACC_VARIANTS:+--variants "$ACC_VARIANTS"} 2>&1 | quiet 25
+      done ;;
     */*/*)
       if [ "${PARALLEL:-0}" = 1 ]; then row "$st" "$c" >"/tmp/row-${st//\//-}.log" 2>&1 &
         rows+=($!); echo "$st started"; continue

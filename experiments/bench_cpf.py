@@ -76,6 +76,15 @@ def main(argv=None):
     posterior = PosteriorConfig(admissible=False, unexplored=False, link_estimator=False)
     q, r = wrist_contacts(robot, max(batches))
     rows = []
+
+    def write(echo: bool):  # after every batch, so that a run cut short keeps what it measured
+        return write_bench("cpf", dict(
+            particles=args.particles, iterations=args.iterations, n_rays=base.n_rays, rows=rows,
+            posterior=None if args.no_posterior else dict(
+                radius_m=posterior.radius_m, top_k=posterior.top_k,
+                residual_std=list(posterior.residual_std)),
+            goal="<= 1 ms per update of 250 particles at B = 1 on one H100"), echo=echo)
+
     for b in batches:
         keys = jax.random.split(jax.random.key(0), b)
         full = timed(batched_filter(robot, base), q[:b], r[:b], keys)
@@ -92,12 +101,8 @@ def main(argv=None):
             rows[-1].update(posterior_ms=1e3 * post, posteriors_per_s=b / post,
                             surface_samples=int(robot.surface_link.shape[0]))
             print(f"B={b}: posterior {1e3 * post:.2f} ms ({b / post:.3g} estimates/s)")
-    write_bench("cpf", dict(particles=args.particles, iterations=args.iterations,
-                            n_rays=base.n_rays, rows=rows,
-                            posterior=None if args.no_posterior else dict(
-                                radius_m=posterior.radius_m, top_k=posterior.top_k,
-                                residual_std=list(posterior.residual_std)),
-                            goal="<= 1 ms per update of 250 particles at B = 1 on one H100"))
+        write(echo=False)
+    write(echo=True)
 
 
 if __name__ == "__main__":

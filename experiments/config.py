@@ -43,6 +43,7 @@ from blindjax import resources
 from blindjax.errors import ConfigError
 from blindjax.hardware.scene import parse_yaml
 from blindjax.loop import LoopConfig
+from blindjax.occupancy.data import DataConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
@@ -147,12 +148,53 @@ class Config:
     robot: RobotSchema = field(default_factory=RobotSchema)
 
 
+def _app_schema(name: str, groups: tuple[str, ...], keys: list[tuple[str, Any, Any]],
+                *classes) -> type:
+    """The root schema of an entry point other than `run`: its config groups (composed from
+    the same conf/ groups as `run`), its own keys (name, type, default) and the plain fields
+    of `classes` (their library defaults), all at the top level."""
+    fields = [(g, Any, field(default=MISSING)) for g in groups]
+    fields += [(k, t, field(default_factory=lambda d=d: list(d)) if isinstance(d, (list, tuple))
+                else field(default=d)) for k, t, d in keys]
+    for cls in classes:
+        hints = typing.get_type_hints(cls)
+        fields += [(f.name, _schema_type(hints[f.name]), field(default=f.default))
+                   for f in _config_fields(cls)]
+    return dataclasses.make_dataclass(name, fields)
+
+
+GEN_DATA_KEYS = [("n", int, 1024), ("val", Optional[int], None), ("test", Optional[int], None),
+                 ("seed", int, 0), ("batch", int, 64), ("shard", int, 1024),
+                 ("out", str, "data/predictors")]
+"""gen_data's own keys: samples per split (val/test null: max(batch, n/16)), the seed, samples
+per jitted call, samples per shard file, the data root (/data/ is git-ignored)."""
+
+TRAIN_KEYS = [("data", str, "data/predictors"), ("epochs", int, 40), ("batch", int, 32),
+              ("lr", float, 1e-3), ("patience", int, 4), ("widths", List[int], (16, 32, 48, 64)),
+              ("kernels", List[int], (7, 5, 3)), ("n_points", int, 4),
+              ("entropy_weight", float, 0.01), ("max_minutes", float, 9.0), ("seed", int, 0),
+              ("state", str, "results/device/train"),
+              ("out", str, "${hydra:runtime.output_dir}/checkpoints"),
+              ("results", str, "${hydra:runtime.output_dir}"),
+              ("eval_scenes", int, 32), ("eval_samples", int, 8), ("test_limit", int, 256),
+              ("test_samples", int, 50), ("steps", int, 10), ("guidance", float, 2.0),
+              ("chunk", int, 4), ("cond_dropout", float, 0.15), ("train_limit", int, 0)]
+"""train's own keys (experiments/train.py documents them). `out` and `results` default to the
+Hydra run directory: training never overwrites the shipped checkpoints unless told to
+(`out=results/checkpoints results=results`)."""
+
+
 def register_configs() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent): the root `base_config`,
     `domain/<domain>_schema` and `<group>/<option>_schema` for every registered planner,
     backend, localizer and predictor."""
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=Config)
+    cs.store(name="gen_data_config", node=_app_schema("GenDataConfig", ("domain",),
+                                                      GEN_DATA_KEYS, DataConfig))
+    cs.store(name="train_config", node=_app_schema(
+        "TrainConfig", ("domain", "predictor"),
+        TRAIN_KEYS))
     for name in scene_lib.domain_names():
         cls = scene_lib.get_domain(name).config_class
         cs.store(group="domain", name=f"{name}_schema",
@@ -226,51 +268,57 @@ class SettingError(ConfigError):
         self.args = (message or f"config key {key}={value!r}: must be {need}",)
 
 
-def _build(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = None,
+def build_settings(cls, node: DictConfig, prefix: str, rename: dict[str, str] | None = None,
            **extra):
     """`cls(**values of node)`, with ConfigError turned into an error naming the config key."""
     rename = rename or {}
     keys = {rename.get(f.name, f.name): f.name for f in _config_fields(cls)}
     allowed = set(keys) | {"name"}
+    def full(key):  # prefix "": the keys are top-level
+        return f"{prefix}.{key}" if prefix else key
+
     unknown = sorted(set(node.keys()) - allowed)
     if unknown:  # only reachable through `+key=value`, which bypasses the schema
-        raise SettingError(f"{prefix}.{unknown[0]}", node[unknown[0]], "a known key", message=(
-            f"unknown config key {prefix}.{unknown[0]} (known: {', '.join(sorted(allowed))})"))
+        raise SettingError(full(unknown[0]), node[unknown[0]], "a known key", message=(
+            f"unknown config key {full(unknown[0])} (known: {', '.join(sorted(allowed))})"))
     values = {keys[k]: _plain(node[k]) for k in node.keys() if k in keys}  # `name` names the option
     try:
         return cls(**values, **extra)
     except ConfigError as e:
         key = {v: k for k, v in keys.items()}.get(e.field, e.field)
-        raise SettingError(f"{prefix}.{key}", e.value, e.need) from e
+        raise SettingError(full(key), e.value, e.need) from e
 
 
 def _loop_config(node: DictConfig) -> LoopConfig:
     """LoopConfig from `loop:`, its search keys gathered into its SearchSettings."""
     search_keys = {SEARCH_KEYS.get(f, f) for f in SETTINGS_FIELDS}
-    search = _build(SearchSettings, {k: node[k] for k in node.keys() if k in search_keys},
+    search = build_settings(SearchSettings, {k: node[k] for k in node.keys() if k in search_keys},
                     "loop", rename=SEARCH_KEYS)
-    return _build(LoopConfig, {k: node[k] for k in node.keys() if k not in search_keys}, "loop",
+    return build_settings(LoopConfig, {k: node[k] for k in node.keys() if k not in search_keys}, "loop",
                   search=search)
 
 
-def _domain_config(node: DictConfig):
+def domain_config_of(node: DictConfig):
     """The domain's settings: its preset (or defaults) with the knobs set in `node`."""
     dom = scene_lib.get_domain(str(node.name))  # an unknown domain names the registered ones
+    if node.preset is not None and node.preset not in dom.presets:
+        raise SettingError("domain.preset", node.preset, f"one of {', '.join(sorted(dom.presets))}")
     base = dom.config_class() if node.preset is None else scene_lib.preset(dom.name, node.preset)
     keys = {f.name for f in _config_fields(dom.config_class)}
     unknown = sorted(set(node.keys()) - keys - {"name", "preset"})
     if unknown:
-        raise ValueError(f"unknown config key domain.{unknown[0]} (known: {', '.join(sorted(keys))})")
+        raise SettingError(f"domain.{unknown[0]}", node[unknown[0]], "a known key", message=(
+            f"unknown config key domain.{unknown[0]} (known: {', '.join(sorted(keys))})"))
     values = {k: _plain(node[k]) for k in keys if node.get(k) is not None}
     try:
         return dataclasses.replace(base, **values)
     except ConfigError as e:
-        raise ValueError(f"config key domain.{e.field}={e.value!r}: must be {e.need}") from e
+        raise SettingError(f"domain.{e.field}", e.value, e.need) from e
 
 
 def _stage(group: str, node: DictConfig) -> StageSpec:
     entry = STAGE_GROUPS[group].get(str(node.name))
-    return StageSpec(entry.name, _build(entry.config, node, group))
+    return StageSpec(entry.name, build_settings(entry.config, node, group))
 
 
 def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
@@ -297,7 +345,7 @@ def to_spec(cfg: DictConfig, output_dir: str | None = None) -> RunSpec:
     _check(cfg.batch_size >= 1, "batch_size", cfg.batch_size, ">= 1")
     _check(cfg.devices is None or cfg.devices >= 1, "devices", cfg.devices,
            ">= 1 or null (every local device)")
-    domain_config = _domain_config(cfg.domain)
+    domain_config = domain_config_of(cfg.domain)
     backend = _stage("backend", cfg.backend)
     if cfg.robot.host is not None:
         _check(hasattr(backend.config, "host"), "robot.host", cfg.robot.host,

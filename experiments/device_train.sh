@@ -44,7 +44,7 @@ for step in "$@"; do
             2>&1 | tr '\r' '\n' | grep -E "^\{|Error|100%" | tail -3 ;;
     cnn|diffusion)
       # shellcheck disable=SC2086
-      python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" \
+      python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" out=results/checkpoints results=results \
         test_limit=128 ${EXTRA_TRAIN:-} 2>&1 | tr '\r' '\n' | grep -E "^\{|resumed|wrote|Error|data " ;;
     bench) python3 -m experiments.bench_predictors --domain pipes --repeats 3 2>&1 | grep -E "^\{|wrote|Error" ;;
     *) echo "unknown step $step"; exit 2 ;;

@@ -1,53 +1,54 @@
 """Training data for the occupancy predictors (`blindjax.occupancy.data` describes a sample).
+A Hydra app over the same `domain` group as `experiments.run` (conf/gen_data.yaml):
 
     python -m experiments.gen_data domain=pipes n=20000 [val=1000 test=1000 seed=0 batch=256
         shard=1024 out=data/predictors] [noise_rad=0.25 edges=24 contact_mark=estimate ...]
+    python -m experiments.gen_data domain=shelf domain.preset=v1 domain.max_blockers=4
+    python -m experiments.gen_data -m domain=pipes,shelf        # one job per domain
 
-Writes <out>/<domain>/manifest.json and bit-packed compressed shards <split>-<start>.npz
-(3 bits per voxel: free, contact, target; ~0.25 kB a sample compressed, measured on 256
-CPU samples of each domain). A shard that
-exists is skipped, so a run cut off resumes where it stopped. Prints samples/s.
+Writes <out>/<domain>/manifest.json (with the domain's full settings, which `train` checks)
+and bit-packed compressed shards <split>-<start>.npz (3 bits per voxel: free, contact, target;
+~0.25 kB a sample compressed, measured on 256 CPU samples of each domain). A shard that
+exists is skipped, so a run cut off resumes where it stopped; data of other settings in the
+same place is refused. Prints samples/s.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
+import hydra
 import jax
 import numpy as np
+from omegaconf import DictConfig
 from tqdm import tqdm
 
 from blindjax.occupancy import data
+from experiments.app import compose, launch, one_line_errors
+from experiments.config import (CONFIG_DIR, GEN_DATA_KEYS, SettingError, build_settings,
+                                domain_config_of)
 
-RUN_KEYS = {"domain": str, "n": int, "val": int, "test": int, "seed": int, "batch": int,
-            "shard": int, "out": str}
 
-
-def parse(argv: list[str]) -> tuple[dict, data.DataConfig]:
-    """key=value arguments -> (run settings, DataConfig); unknown keys are an error."""
-    run = {"domain": "pipes", "n": 1024, "val": None, "test": None, "seed": 0, "batch": 64,
-           "shard": 1024, "out": "data/predictors"}  # /data/ is git-ignored
-    fields = {f.name: f.type for f in dataclasses.fields(data.DataConfig)}
-    cfg = {}
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep:
-            raise SystemExit(f"arguments are key=value, got {arg!r}")
-        if key in RUN_KEYS:
-            run[key] = RUN_KEYS[key](value)
-        elif key in fields:
-            kind = {"int": int, "float": float, "str": str}[str(fields[key])]
-            cfg[key] = kind(value)
-        else:
-            raise SystemExit(f"unknown key {key!r}; known: {', '.join([*RUN_KEYS, *fields])}")
+def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:
+    """Composed config -> (run settings, DataConfig, the domain's settings dataclass)."""
+    run = {k: cfg[k] for k, _, _ in GEN_DATA_KEYS}
+    run["domain"] = str(cfg.domain.name)
+    for key in ("n", "batch", "shard"):
+        if run[key] < 1:
+            raise SettingError(key, run[key], ">= 1")
+    if run["seed"] < 0:
+        raise SettingError("seed", run["seed"], ">= 0")
     for split in ("val", "test"):
         if run[split] is None:
             run[split] = max(run["batch"], run["n"] // 16)
-    return run, data.DataConfig(**cfg)
+        elif run[split] < 1:
+            raise SettingError(split, run[split], ">= 1 or null (max(batch, n // 16))")
+    fields = {f.name for f in dataclasses.fields(data.DataConfig)}
+    config = build_settings(data.DataConfig, {k: cfg[k] for k in fields}, "")
+    return run, config, domain_config_of(cfg.domain)
 
 
 def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) -> None:
@@ -62,10 +63,26 @@ def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) ->
                          f"remove it or pick another out=")
 
 
-def generate(run: dict, config: data.DataConfig) -> dict:
+def _check_manifest(root: Path, manifest: dict) -> None:
+    """Shards kept from an earlier run must come from the same distribution and seed."""
+    path = root / "manifest.json"
+    if not path.is_file():
+        return
+    old = json.loads(path.read_text())
+    for key in ("seed", "data_config", "domain_config"):
+        if key in old and old[key] != manifest[key]:
+            raise SettingError("out", str(root.parent), "a directory without other data",
+                               message=f"{root} holds data with another {key} "
+                               f"({old[key]} != {manifest[key]}): remove it or pick another out=")
+
+
+def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
     root = Path(run["out"]) / run["domain"]
+    gen = data.Generator(run["domain"], config, domain_config)
+    identity = {"seed": run["seed"], "data_config": dataclasses.asdict(config),
+                "domain_config": dataclasses.asdict(gen.domain_config)}
+    _check_manifest(root, identity)
     root.mkdir(parents=True, exist_ok=True)
-    gen = data.Generator(run["domain"], config)
     sizes = {"train": run["n"], "val": run["val"], "test": run["test"]}
     shards = {s: [] for s in data.SPLITS}
     stats = {"samples": 0, "seconds": 0.0, "contacts": 0, "target_voxels": 0, "touched": 0,
@@ -104,9 +121,8 @@ def generate(run: dict, config: data.DataConfig) -> dict:
             idx = np.arange(start, stop)
             data.save_shard(root / name, merged, data.scene_seed(run["seed"], split_id, idx), idx)
     bar.close()
-    manifest = {"domain": run["domain"], "seed": run["seed"], "sizes": sizes,
-                "shape": list(gen.shape), "offset": list(gen.offset), "shards": shards,
-                "data_config": dataclasses.asdict(config),
+    manifest = {"domain": run["domain"], "sizes": sizes, "shape": list(gen.shape),
+                "offset": list(gen.offset), "shards": shards, **identity,
                 "device": str(jax.devices()[0].device_kind)}
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     if stats["samples"]:
@@ -121,11 +137,16 @@ def generate(run: dict, config: data.DataConfig) -> dict:
     return manifest
 
 
-def main(argv=None) -> int:
-    run, config = parse(sys.argv[1:] if argv is None else argv)
-    generate(run, config)
-    return 0
+def main(argv: list[str]) -> dict:
+    """`python -m experiments.gen_data ARGV...` without a Hydra job (tests, notebooks)."""
+    return generate(*settings(compose("gen_data", argv)))
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="gen_data", version_base="1.3")
+@one_line_errors
+def cli(cfg: DictConfig) -> None:
+    generate(*settings(cfg))
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    launch(cli)

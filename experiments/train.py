@@ -1,11 +1,15 @@
-"""Train an occupancy predictor on a data set of `experiments.gen_data`, and ship it.
+"""Train an occupancy predictor on a data set of `experiments.gen_data`, and ship it. A Hydra
+app over the same `domain` and `predictor` groups as `experiments.run` (conf/train.yaml):
 
     python -m experiments.train predictor=cnn domain=pipes [data=data/predictors epochs=40
-        batch=32 lr=1e-3 patience=4 widths=16,32,48,64 kernels=7,5,3 n_points=4
+        batch=32 lr=1e-3 patience=4 widths=[16,32,48,64] kernels=[7,5,3] n_points=4
         entropy_weight=0.01 max_minutes=9 seed=0 state=results/device/train
-        out=results/checkpoints eval_samples=8 test_limit=256]
-    python -m experiments.train predictor=diffusion domain=shelf ...
+        out=<run dir>/checkpoints results=<run dir> eval_samples=8 test_limit=256]
+    python -m experiments.train -m predictor=cnn,diffusion domain=pipes,shelf
+    python -m experiments.train predictor=cnn out=results/checkpoints results=results  # ship
 
+The domain's settings are the data's (its manifest records them; training says which); a
+`domain.preset=` or `domain.<knob>=` given here must match them, else training is refused.
 Every epoch (one pass over the training split) it validates, keeps the best parameters, and
 writes an orbax checkpoint of the whole training state under <state>/<predictor>/<domain>/
 (resumed from the last one on the next call: a run cut off after `max_minutes`, or by the
@@ -14,23 +18,26 @@ score. Validation: the CNN's BCE (the score), IoU at 0.5 and Brier; the diffusio
 denoising loss at fixed noise (the score) and the sampler's BCE / IoU / Brier on the first
 `eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
 the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
-test metrics beside the two baselines to results/predictors/<predictor>_<domain>.json, and a
-figure of test slices to results/figures/predictor_<predictor>_<domain>.png.
+test metrics beside the two baselines to <results>/predictors/<predictor>_<domain>.json, and a
+figure of test slices to <results>/figures/predictor_<predictor>_<domain>.png.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
-import sys
 import time
 from pathlib import Path
 
+import hydra
 import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
 import orbax.checkpoint as ocp
 from flax import nnx
+from omegaconf import DictConfig
+from omegaconf.errors import InterpolationResolutionError
 from tqdm import tqdm
 
 from blindjax.occupancy import checkpoint as ckpt
@@ -40,38 +47,61 @@ from blindjax.occupancy.diffusion import sample_estimate
 from blindjax.occupancy.kinds import KINDS, get_kind
 from blindjax.occupancy.learned import DiffusionPredictorConfig
 from blindjax.occupancy.unet import cnn_features
-
-RESULTS = ckpt.REPO_ROOT / "results"
-
-
-def _ints(text: str) -> tuple[int, ...]:
-    return tuple(int(v) for v in text.split(","))
+from experiments.app import compose, launch, one_line_errors
+from experiments.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
 
 
-DEFAULTS = {"predictor": "cnn", "domain": "pipes", "data": "data/predictors", "epochs": 40,
-            "batch": 32, "lr": 1e-3, "patience": 4, "widths": (16, 32, 48, 64),
-            "kernels": (7, 5, 3), "n_points": 4, "entropy_weight": 0.01, "max_minutes": 9.0,
-            "seed": 0, "state": "results/device/train", "out": str(ckpt.SHIPPED),
-            "eval_scenes": 32, "eval_samples": 8, "test_limit": 256, "test_samples": 50,
-            "steps": 10, "guidance": 2.0, "chunk": 4, "cond_dropout": 0.15,
-            "results": str(RESULTS), "train_limit": 0}
-PARSERS = {"epochs": int, "batch": int, "lr": float, "patience": int, "widths": _ints,
-           "kernels": _ints, "n_points": int, "entropy_weight": float, "max_minutes": float,
-           "seed": int, "eval_scenes": int, "eval_samples": int, "test_limit": int,
-           "test_samples": int, "steps": int, "guidance": float, "chunk": int,
-           "cond_dropout": float, "train_limit": int}
+DEFAULTS = {"predictor": "cnn", "domain": "pipes", "domain_asked": None,
+            **{k: tuple(d) if isinstance(d, list) else d for k, _, d in TRAIN_KEYS}}
+"""The settings' defaults as plain values (benchmarks build a `Trainer` from them)."""
 
 
-def parse(argv: list[str]) -> dict:
-    run = dict(DEFAULTS)
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in run:
-            raise SystemExit(f"expected key=value with key in {', '.join(run)}; got {arg!r}")
-        run[key] = PARSERS.get(key, str)(value)
+def settings(cfg: DictConfig) -> dict:
+    """Composed config -> the run's settings (plain values). `domain_asked`: the domain's full
+    settings when the command line set a preset or knob (checked against the data's), else
+    None."""
+    run = {}
+    for key, _, _ in TRAIN_KEYS:
+        try:
+            value = cfg[key]
+        except InterpolationResolutionError as e:
+            raise SettingError(key, "${hydra:runtime.output_dir}", "given outside a Hydra job",
+                               message=f"config key {key} defaults to the Hydra run directory: "
+                               f"give {key}=PATH when composing outside a Hydra job") from e
+        run[key] = tuple(value) if not isinstance(value, (str, int, float)) else value
+    run["predictor"], run["domain"] = str(cfg.predictor.name), str(cfg.domain.name)
     if run["predictor"] not in KINDS:
-        raise SystemExit(f"predictor={run['predictor']!r}: must be one of {', '.join(KINDS)}")
+        raise SettingError("predictor", run["predictor"], f"a trained kind: {', '.join(KINDS)}")
+    for key in ("epochs", "batch", "patience", "n_points", "eval_scenes", "eval_samples",
+                "test_limit", "test_samples", "steps", "chunk"):
+        if run[key] < 1:
+            raise SettingError(key, run[key], ">= 1")
+    if not run["lr"] > 0 or not run["max_minutes"] > 0:
+        key = "lr" if not run["lr"] > 0 else "max_minutes"
+        raise SettingError(key, run[key], "> 0")
+    asked = any(cfg.domain[k] is not None for k in cfg.domain if k != "name")
+    run["domain_asked"] = dataclasses.asdict(domain_config_of(cfg.domain)) if asked else None
     return run
+
+
+def data_domain(root: Path, run: dict) -> dict | None:
+    """The data's domain settings from its manifest, refused where they differ from those
+    asked for on the command line."""
+    manifest = json.loads((root / "manifest.json").read_text())
+    recorded, asked = manifest.get("domain_config"), run["domain_asked"]
+    if manifest.get("domain", run["domain"]) != run["domain"]:
+        raise SettingError("domain", run["domain"], f"the data's domain ({manifest['domain']})",
+                           message=f"{root} holds {manifest['domain']} data, not "
+                           f"domain={run['domain']}")
+    if asked is not None and recorded != asked:
+        diff = sorted(k for k in asked if recorded is None or recorded.get(k) != asked[k])
+        have = "records no domain settings" if recorded is None else "was made with " + ", ".join(
+            f"{k}={recorded.get(k)!r}" for k in diff)
+        raise SettingError("domain", run["domain"], "the data's settings", message=(
+            f"{root} {have}, not the domain.* asked for ({', '.join(f'{k}={asked[k]!r}' for k in diff)}): "
+            "generate data with those settings (python -m experiments.gen_data ...) or drop the "
+            "domain.* overrides to train on the data's"))
+    return recorded
 
 
 def model_config(run: dict):
@@ -273,10 +303,12 @@ def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
     plt.close(fig)
 
 
-def main(argv=None) -> int:
-    run = parse(sys.argv[1:] if argv is None else argv)
+def train(run: dict) -> int:
     t0 = time.perf_counter()
     root = Path(run["data"]) / run["domain"]
+    domain_config = data_domain(root, run)
+    print(f"domain {run['domain']} settings (the data's manifest): "
+          f"{domain_config or 'not recorded by this data set'}", flush=True)
     xt, yt = data_lib.load_split(root, "train")
     if run["train_limit"]:
         xt, yt = xt[:run["train_limit"]], yt[:run["train_limit"]]
@@ -304,6 +336,7 @@ def main(argv=None) -> int:
               if prog["train_s"] else None,
               "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
+              "domain_config": domain_config,
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
     if trainer.learned.sampled:
@@ -313,7 +346,8 @@ def main(argv=None) -> int:
     out = Path(run["out"]) / trainer.kind / run["domain"]
     ckpt.save_model(out, trainer.kind, trainer.config, best, domain=run["domain"],
                     shape=xs.shape[1:], metrics={"test": test, "baselines": base,
-                                                 "epochs": prog["epoch"], "finished": done})
+                                                 "epochs": prog["epoch"], "finished": done,
+                                                 "domain_config": domain_config})
     results = Path(run["results"])
     (results / "predictors").mkdir(parents=True, exist_ok=True)
     name = f"{trainer.kind}_{run['domain']}"
@@ -328,5 +362,16 @@ def main(argv=None) -> int:
     return 0
 
 
+def main(argv: list[str]) -> int:
+    """`python -m experiments.train ARGV...` without a Hydra job (tests, notebooks)."""
+    return train(settings(compose("train", argv)))
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="train", version_base="1.3")
+@one_line_errors
+def cli(cfg: DictConfig) -> None:
+    train(settings(cfg))
+
+
 if __name__ == "__main__":
-    raise SystemExit(main())
+    launch(cli)

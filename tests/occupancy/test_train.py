@@ -39,7 +39,7 @@ def _dataset(root, n=(16, 8, 8)):
 def test_train_cnn_resumes_and_ships_a_loadable_checkpoint(tmp_path):
     _dataset(tmp_path / "data" / "pipes")
     common = ["predictor=cnn", "domain=pipes", f"data={tmp_path / 'data'}", "batch=8",
-              "widths=2,2,2,2", "kernels=3,3,3", "n_points=1", "lr=0.01",
+              "widths=[2,2,2,2]", "kernels=[3,3,3]", "n_points=1", "lr=0.01",
               f"state={tmp_path / 'state'}", f"out={tmp_path / 'ckpt'}",
               f"results={tmp_path / 'results'}"]
     assert train.main(common + ["epochs=1"]) == 0

@@ -28,8 +28,13 @@ from tqdm import tqdm
 
 from blindjax.occupancy import data
 from experiments.app import compose, launch, one_line_errors
-from experiments.config import (CONFIG_DIR, GEN_DATA_KEYS, SettingError, build_settings,
-                                domain_config_of)
+from experiments.config import (
+    CONFIG_DIR,
+    GEN_DATA_KEYS,
+    SettingError,
+    build_settings,
+    domain_config_of,
+)
 
 
 def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:

@@ -50,7 +50,6 @@ from blindjax.occupancy.unet import cnn_features
 from experiments.app import compose, launch, one_line_errors
 from experiments.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
 
-
 DEFAULTS = {"predictor": "cnn", "domain": "pipes", "domain_asked": None,
             **{k: tuple(d) if isinstance(d, list) else d for k, _, d in TRAIN_KEYS}}
 """The settings' defaults as plain values (benchmarks build a `Trainer` from them)."""

@@ -7,7 +7,8 @@
     if __name__ == "__main__":
         launch(cli)        # malformed YAML refused in one line, then Hydra's own main
 
-`compose(name, argv)` gives the same composed config without a Hydra job (tests, notebooks):
+`compose(name, argv)` gives the same composed config without a Hydra job (tests, notebooks);
+`domain=module:ATTR` works in both;
 keys that default to `${hydra:runtime.output_dir}` must then be given.
 """
 
@@ -20,7 +21,7 @@ import sys
 import hydra
 
 from blindjax.errors import ConfigError
-from experiments.config import CONFIG_DIR, ConfigFileError, check_config_yaml
+from experiments.config import CONFIG_DIR, ConfigFileError, check_config_yaml, domain_arguments
 
 
 def one_line_errors(task):
@@ -39,14 +40,18 @@ def one_line_errors(task):
 
 
 def launch(cli) -> None:
+    """Hydra's main after what must happen before it composes: malformed YAML refused in one
+    line, `domain=module:ATTR` (a domain defined outside blindjax) loaded."""
     try:
         check_config_yaml(sys.argv[1:])
-    except ConfigFileError as err:
+        sys.argv[1:] = domain_arguments(sys.argv[1:])
+    except (ConfigFileError, ConfigError) as err:
         sys.exit(f"error: {err}")
     cli()
 
 
 def compose(config_name: str, argv: list[str]):
     """The config `config_name` composed with `argv`'s overrides, outside a Hydra job."""
+    argv = domain_arguments(list(argv))
     with hydra.initialize_config_dir(config_dir=str(CONFIG_DIR), version_base="1.3"):
-        return hydra.compose(config_name, overrides=list(argv))
+        return hydra.compose(config_name, overrides=argv)

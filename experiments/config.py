@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib
 import pathlib
 import typing
 from dataclasses import dataclass, field
@@ -119,10 +120,55 @@ def domain_schema_of(cls, schema_name: str) -> type:
     None ("the preset's or the dataclass's value"), so that a preset and explicit overrides
     compose without restating the library's defaults."""
     hints = typing.get_type_hints(cls)
-    fields = [("name", str, field(default=MISSING)), ("preset", Optional[str], field(default=None))]
+    fields = [("name", str, field(default=MISSING)), ("preset", Optional[str], field(default=None)),
+              ("source", Optional[str], field(default=None))]
     fields += [(f.name, Optional[_schema_type(hints[f.name])], field(default=None))
                for f in _config_fields(cls)]
     return dataclasses.make_dataclass(schema_name, fields)
+
+
+def _store_domain_schema(name: str) -> type:
+    cls = scene_lib.get_domain(name).config_class
+    schema = domain_schema_of(cls, f"{name.title()}DomainSchema")
+    ConfigStore.instance().store(group="domain", name=f"{name}_schema", node=schema)
+    return schema
+
+
+def load_domain(source: str) -> str:
+    """Import a domain defined outside blindjax, `source` = "module:ATTR" (ATTR a
+    `blindjax.world.scenes.Domain`, registered here if its module did not), and make it a
+    `domain` option of every entry point; returns its name. ConfigError if it cannot."""
+    module_name, sep, attr = source.partition(":")
+    if not sep or not module_name or not attr:
+        raise SettingError("domain", source, "a domain name or module:ATTR")
+    try:
+        domain = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as e:
+        raise SettingError("domain", source, "importable", message=(
+            f"config key domain={source!r}: cannot load it: {type(e).__name__}: {e}")) from e
+    if not isinstance(domain, scene_lib.Domain):
+        raise SettingError("domain", source, f"a Domain, not a {type(domain).__name__}")
+    if domain.name not in scene_lib.domain_names():
+        scene_lib.register_domain(domain)
+    elif scene_lib.get_domain(domain.name) is not domain:
+        raise SettingError("domain", source, f"a new name ({domain.name!r} is taken)")
+    schema = _store_domain_schema(domain.name)
+    ConfigStore.instance().store(group="domain", name=domain.name,
+                                 node=schema(name=domain.name, source=source))
+    return domain.name
+
+
+def domain_arguments(argv: list[str]) -> list[str]:
+    """The command line with `domain=module:ATTR` (a list of them in a sweep) loaded by
+    `load_domain` and replaced by the domains' names."""
+    out = []
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        if key.lstrip("+") == "domain" and sep and ":" in value:
+            value = ",".join(load_domain(v) if ":" in v else v for v in value.split(","))
+            arg = f"{key}={value}"
+        out.append(arg)
+    return out
 
 
 @dataclass
@@ -196,9 +242,7 @@ def register_configs() -> None:
         "TrainConfig", ("domain", "predictor"),
         TRAIN_KEYS))
     for name in scene_lib.domain_names():
-        cls = scene_lib.get_domain(name).config_class
-        cs.store(group="domain", name=f"{name}_schema",
-                 node=domain_schema_of(cls, f"{name.title()}DomainSchema"))
+        _store_domain_schema(name)
     for group, registry in STAGE_GROUPS.items():
         for name in registry.names():
             schema = schema_of(registry.get(name).config, f"{name.title()}Schema", with_name=True)
@@ -300,12 +344,14 @@ def _loop_config(node: DictConfig) -> LoopConfig:
 
 def domain_config_of(node: DictConfig):
     """The domain's settings: its preset (or defaults) with the knobs set in `node`."""
+    if node.get("source") and str(node.name) not in scene_lib.domain_names():
+        load_domain(str(node.source))  # a job in a fresh process (a launcher's)
     dom = scene_lib.get_domain(str(node.name))  # an unknown domain names the registered ones
     if node.preset is not None and node.preset not in dom.presets:
         raise SettingError("domain.preset", node.preset, f"one of {', '.join(sorted(dom.presets))}")
     base = dom.config_class() if node.preset is None else scene_lib.preset(dom.name, node.preset)
     keys = {f.name for f in _config_fields(dom.config_class)}
-    unknown = sorted(set(node.keys()) - keys - {"name", "preset"})
+    unknown = sorted(set(node.keys()) - keys - {"name", "preset", "source"})
     if unknown:
         raise SettingError(f"domain.{unknown[0]}", node[unknown[0]], "a known key", message=(
             f"unknown config key domain.{unknown[0]} (known: {', '.join(sorted(keys))})"))

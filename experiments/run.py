@@ -45,6 +45,7 @@ from experiments.config import (
     ConfigFileError,
     RunSpec,
     check_config_yaml,
+    domain_arguments,
     resume_key,
     to_spec,
 )
@@ -331,6 +332,7 @@ if __name__ == "__main__":
     try:
         sys.argv[1:] = scene_arguments(sys.argv[1:])
         check_config_yaml(sys.argv[1:])
-    except (SceneError, ConfigFileError) as err:
+        sys.argv[1:] = domain_arguments(sys.argv[1:])
+    except (SceneError, ConfigFileError, ConfigError) as err:
         sys.exit(f"error: {err}")
     main()

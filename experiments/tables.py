@@ -222,6 +222,16 @@ def summarize(table: pa.Table, backend: str | None = None,
     return cells
 
 
+def table_domains(cells) -> tuple[str, ...]:
+    """The column groups: the paper's two domains, then any other domain in `cells` (a user's
+    own, `domain=module:ATTR`)."""
+    return DOMAINS + tuple(sorted({d for _, _, d in cells} - set(DOMAINS)))
+
+
+def domain_title(domain: str) -> str:
+    return DOMAIN_TITLES.get(domain, domain.replace("_", " ").capitalize())
+
+
 def _rows(cells, paper: bool) -> list[tuple[str, str]]:
     present = {(p, q) for p, q, _ in cells}
     rows = [r for r in ROWS if paper or r in present]
@@ -394,15 +404,15 @@ def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s",
                     settings=None, contact: bool = False) -> str:
     """The table, its caption and notes; `settings` (a `settings_note`) adds the settings,
     `contact` the Contact Est. (s) column."""
-    titles = metrics(contact)[1]
+    titles, domains = metrics(contact)[1], table_domains(cells)
     head = ["Planner"]
-    for d in DOMAINS:
-        head += [f"{d.capitalize()}: {titles[0]}", *titles[1:], "n"]
+    for d in domains:
+        head += [f"{d.replace('_', ' ').capitalize()}: {titles[0]}", *titles[1:], "n"]
     lines = ["| " + " | ".join(head) + " |",
              "|" + "---|" + "---:|" * (len(head) - 1)]
     for row in _rows(cells, paper):
         vals = [label(*row)]
-        for d in DOMAINS:
+        for d in domains:
             vals += _block(cells, row, d, paper, contact)
         lines.append("| " + " | ".join(vals) + " |")
     caption = CAPTION + (" " + PAPER_NOTE if paper else "")
@@ -425,9 +435,9 @@ def _latex_escape(text: str) -> str:
 
 def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
                  settings=None, contact: bool = False) -> str:
-    titles = metrics(contact)[1]
+    titles, domains = metrics(contact)[1], table_domains(cells)
     k = len(titles) + 1  # columns per domain block, n included
-    spec = "l" + "|".join(["r" * k] * len(DOMAINS))
+    spec = "l" + "|".join(["r" * k] * len(domains))
     lines = [
         r"% Requires \usepackage{booktabs,amsmath}.",
         r"\begin{table*}[t]",
@@ -436,11 +446,11 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
         r"\label{tab:table1}",
         r"\begin{tabular}{" + spec + "}",
         r"\toprule",
-        " & ".join([""] + [rf"\multicolumn{{{k}}}{{c}}{{\textbf{{{DOMAIN_TITLES[d]}}}}}"
-                           for d in DOMAINS]) + r" \\",
-        "".join(rf"\cmidrule(lr){{{2 + i * k}-{1 + (i + 1) * k}}}" for i in range(len(DOMAINS))),
+        " & ".join([""] + [rf"\multicolumn{{{k}}}{{c}}{{\textbf{{{domain_title(d)}}}}}"
+                           for d in domains]) + r" \\",
+        "".join(rf"\cmidrule(lr){{{2 + i * k}-{1 + (i + 1) * k}}}" for i in range(len(domains))),
         " & ".join([r"\textbf{Planner}"]
-                   + [*map(_latex_escape, titles), "$n$"] * len(DOMAINS))
+                   + [*map(_latex_escape, titles), "$n$"] * len(domains))
         + r" \\",
         r"\midrule",
     ]
@@ -450,7 +460,7 @@ def render_latex(cells, paper: bool = False, plan_column: str = "plan_s",
             lines.append(r"\midrule")
         previous = row[0]
         vals = [_latex_label(*row)]
-        for d in DOMAINS:
+        for d in domains:
             vals += [v.replace("–", "--") for v in _block(cells, row, d, paper, contact)]
         lines.append(" & ".join(vals) + r" \\")
     note = _latex_escape(PLAN_NOTES[plan_column])
@@ -471,13 +481,13 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = _rows(cells, paper=False)
-    width = len(DOMAINS) * (1.5 + 0.7 * len(rows))
-    fig, axes = plt.subplots(1, len(DOMAINS), figsize=(width, 4.5), sharey=True, squeeze=False)
+    rows, domains = _rows(cells, paper=False), table_domains(cells)
+    width = len(domains) * (1.5 + 0.7 * len(rows))
+    fig, axes = plt.subplots(1, len(domains), figsize=(width, 4.5), sharey=True, squeeze=False)
     stages = (("plan", "Plan", "tab:blue"), ("exec", "Exec", "tab:orange"),
               ("pred", "Pred", "tab:green"))
     x = np.arange(len(rows))
-    for ax, domain in zip(axes[0], DOMAINS):
+    for ax, domain in zip(axes[0], domains):
         bottom = np.zeros(len(rows))
         for metric, name, color in stages:
             h = np.array([getattr(cells[(*r, domain)], metric) if (*r, domain) in cells
@@ -492,7 +502,7 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
             xs = [i for i, v in enumerate(ref) if v is not None]
             ax.scatter(xs, [ref[i][5] for i in xs], marker="_", s=400, color="black",
                        label="Paper total", zorder=3)
-        ax.set_title(DOMAIN_TITLES[domain])
+        ax.set_title(domain_title(domain))
         ax.set_xticks(x, [label(*r) for r in rows], rotation=30, ha="right")
         ax.grid(axis="y", alpha=0.3)
     axes[0][0].set_ylabel("Mean time per trial (s)")

@@ -78,7 +78,7 @@ def settings(cfg: DictConfig) -> dict:
     if not run["lr"] > 0 or not run["max_minutes"] > 0:
         key = "lr" if not run["lr"] > 0 else "max_minutes"
         raise SettingError(key, run[key], "> 0")
-    asked = any(cfg.domain[k] is not None for k in cfg.domain if k != "name")
+    asked = any(cfg.domain[k] is not None for k in cfg.domain if k not in ("name", "source"))
     run["domain_asked"] = dataclasses.asdict(domain_config_of(cfg.domain)) if asked else None
     return run
 

@@ -69,6 +69,7 @@ FILE_SECONDS = {
     "tests/test_loop.py": 435, "tests/experiments/test_run.py": 249,
     "tests/world/test_scenes.py": 186, "tests/experiments/test_contact_eval.py": 164,
     "tests/contact/test_cpf.py": 152, "tests/hardware/test_end_to_end.py": 143,
+    "tests/experiments/test_own_domain.py": 120, "tests/experiments/test_apps.py": 20,
     "tests/planning/test_search.py": 126, "tests/hardware/test_rtde_backend.py": 125,
     "tests/robot/test_observer.py": 117, "tests/regression/test_identical_trials.py": 116,
     "tests/occupancy/test_unet.py": 102, "tests/occupancy/test_diffusion.py": 89,

@@ -36,6 +36,7 @@ hydra:
     loggers:   # libraries' INFO chatter (orbax's checkpoint steps, jax's absent-TPU probe) stays out
       absl: {level: WARNING}
       jax._src.xla_bridge: {level: WARNING}
+      matplotlib: {level: WARNING}
   callbacks:
     table:
       _target_: experiments.callbacks.PrintTable   # prints Table I when a sweep ends

@@ -16,6 +16,7 @@ hydra:
     loggers:
       absl: {level: WARNING}
       jax._src.xla_bridge: {level: WARNING}
+      matplotlib: {level: WARNING}
   job:
     chdir: false
   run:

@@ -211,9 +211,10 @@ def _app_schema(name: str, groups: tuple[str, ...], keys: list[tuple[str, Any, A
 
 GEN_DATA_KEYS = [("n", int, 1024), ("val", Optional[int], None), ("test", Optional[int], None),
                  ("seed", int, 0), ("batch", int, 64), ("shard", int, 1024),
-                 ("out", str, "data/predictors")]
+                 ("out", str, "${hydra:runtime.output_dir}")]
 """gen_data's own keys: samples per split (val/test null: max(batch, n/16)), the seed, samples
-per jitted call, samples per shard file, the data root (/data/ is git-ignored)."""
+per jitted call, samples per shard file, the data root (default: the job's run directory;
+`out=data/predictors` is where `train` looks by default, git-ignored)."""
 
 TRAIN_KEYS = [("data", str, "data/predictors"), ("epochs", int, 40), ("batch", int, 32),
               ("lr", float, 1e-3), ("patience", int, 4), ("widths", List[int], (16, 32, 48, 64)),
@@ -230,6 +231,23 @@ Hydra run directory: training never overwrites the shipped checkpoints unless to
 (`out=results/checkpoints results=results`)."""
 
 
+SCENE_STATS_KEYS = [("scenes", int, 16), ("seed", int, 0), ("plan", bool, True),
+                    ("plan_timeout_s", float, 60.0), ("capacity", int, 2 ** 18),
+                    ("chunk", Optional[int], None), ("out", str, "${hydra:runtime.output_dir}"),
+                    ("figure", bool, True)]
+"""scene_stats' own keys (experiments/scene_stats.py documents them)."""
+
+CONTACT_EVAL_KEYS = [("source", str, "loop"), ("contacts", int, 200), ("seed", int, 0),
+                     ("batch", int, 25), ("particles", int, 250),
+                     ("variants", List[str], ("none", "admissible only", "unexplored only",
+                                              "link_estimator only", "admissible+unexplored",
+                                              "all")),
+                     ("estimators", List[str], ("cpf", "posterior")),
+                     ("out", str, "${hydra:runtime.output_dir}"), ("figure", bool, True)]
+"""contact_eval's own keys (experiments/contact_eval.py documents them; `variants` are
+contact_eval.VARIANTS, which a test holds equal)."""
+
+
 def register_configs() -> None:
     """Store the schemas in Hydra's ConfigStore (idempotent): the root `base_config`,
     `domain/<domain>_schema` and `<group>/<option>_schema` for every registered planner,
@@ -241,6 +259,10 @@ def register_configs() -> None:
     cs.store(name="train_config", node=_app_schema(
         "TrainConfig", ("domain", "predictor"),
         TRAIN_KEYS))
+    cs.store(name="scene_stats_config", node=_app_schema("SceneStatsConfig", ("domain",),
+                                                         SCENE_STATS_KEYS))
+    cs.store(name="contact_eval_config", node=_app_schema("ContactEvalConfig", ("domain",),
+                                                          CONTACT_EVAL_KEYS))
     for name in scene_lib.domain_names():
         _store_domain_schema(name)
     for group, registry in STAGE_GROUPS.items():

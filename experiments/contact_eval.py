@@ -1,8 +1,12 @@
 """How well contacts are localized, measured honestly: no ground truth in any estimator's input.
 
-    python -m experiments.contact_eval [--source loop|uniform|mjx] [--contacts 200]
-        [--domains pipes,shelf] [--estimators cpf,posterior] [--particles 250] [--seed 0]
-        [--batch 25] [--out results/contact]
+A Hydra app over the same `domain` group as `experiments.run` (conf/contact_eval.yaml), one
+domain per job:
+
+    python -m experiments.contact_eval [source=loop|uniform|mjx] [contacts=200] [domain=pipes]
+        [domain.preset=v1 domain.max_blockers=4 ...] ['estimators=[cpf,posterior]']
+        [particles=250] [seed=0] [batch=25] [out=DIR] ['variants=[none,all]'] [figure=true]
+    python -m experiments.contact_eval -m domain=pipes,shelf contacts=50     # both domains
 
 Every estimator variant (the particle filter, `contact=cpf`, and the exhaustive posterior,
 `contact=posterior`; each with no refinement, each refinement alone, and all three) runs on the
@@ -11,7 +15,8 @@ paper's measure: 73 % on the real UR10e) and 2 cm, the median error and the frac
 true link. The residual noise model is stated in the record: the posterior's Σ is fitted on
 the observer's free-motion residual (`contact.posterior.FITTED_RESIDUAL_STD`), the filter's is
 the sensor noise it assumes (`CPFConfig.residual_std`). Writes
-results/contact/<source>[_<domains>]_<device>.json and a figure beside it.
+<out>/<source>[_<domain>]_<device>.json and a figure beside it (out: the job's run directory
+unless given; `out=results/contact` ships it). The uniform source has no domain.
 
 Sources of contacts, and what each estimator is given:
   loop     the contacts the plan–execute loop makes: sampled scenes of each domain, the loop's
@@ -33,23 +38,24 @@ Sources of contacts, and what each estimator is given:
            of sampled scenes, the executions that stopped at a true contact; known free: the
            execution's `free`.
 
-Measured on a shared 2-core CPU (2026-12-18): `--source loop --contacts 12 --batch 6
---particles 100` 50 min (planning ~12 min per domain, most of it compilation; then the 12
-variants); `--source uniform --contacts 200 --particles 100` 13 min.
+Measured on a shared 2-core CPU (2026-12-18): the loop source at 12 scenes per domain, batch 6,
+100 particles, both domains: 50 min (planning ~12 min per domain, most of it compilation; then
+the 12 variants); `source=uniform contacts=200 particles=100` 13 min.
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import re
 import time
 from pathlib import Path
 
+import hydra
 import jax
 import jax.numpy as jnp
 import numpy as np
+from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
@@ -64,9 +70,12 @@ from blindjax.sim import GeometricBackend, MjxBackend
 from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
+from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
+from experiments.config import CONFIG_DIR, SettingError, domain_config_of
 
 OUT = Path("results/contact")
+SOURCES = ("loop", "uniform", "mjx")
 REFINEMENTS = ("admissible", "unexplored", "link_estimator")
 VARIANTS = {"none": (), **{f"{r} only": (r,) for r in REFINEMENTS},
             "admissible+unexplored": REFINEMENTS[:2], "all": REFINEMENTS}
@@ -207,13 +216,14 @@ def uniform_batches(robot, n: int, seed: int, batch: int):
 # The loop's own contacts
 
 
-def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, preset=None):
+def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, configs=None):
     """{domain: (grid, [Execution with a synthesized residual])}: the first contact of the
-    loop's first CHS plan in each of n_scenes sampled scenes (those whose plan ran into one)."""
+    loop's first CHS plan in each of n_scenes sampled scenes (those whose plan ran into one).
+    configs: {domain: its settings} (a domain not named: its defaults)."""
     out = {}
     for d in domains:
         dom = scene_lib.get_domain(d)
-        grid, cfg = dom.grid(), (None if preset is None else scene_lib.preset(d, preset))
+        grid, cfg = dom.grid(), (configs or {}).get(d)
         executor = GeometricBackend(grid, robot)
         loop = Loop(grid, robot, LoopConfig(search=LOOP_SEARCH), dom.cabinet.unknown_offset,
                     dom.cabinet.unknown_shape, planner=CHS(grid, robot), executor=executor,
@@ -253,7 +263,8 @@ def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, preset=No
 # MJX contacts through the Executor protocol (on a GPU)
 
 
-def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8):
+def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8,
+                configs=None):
     """{domain: [(grid, Execution with contact)]} until each domain holds at least n contacts.
 
     Paths: the straight start-to-goal motion (scenes are blocked: it meets an obstacle) and,
@@ -274,7 +285,7 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
                     backends[d] = MjxBackend(grid, robot)
                 executor = backends[d]
                 seeds = rng.integers(0, 2 ** 31 - 1, batch).astype(np.uint32)
-                scenes = scene_lib.sample_seeds(d, seeds)
+                scenes = scene_lib.sample_seeds(d, seeds, (configs or {}).get(d))
                 task = task_of(scenes)
                 s = np.linspace(0.0, 1.0, path_len)[None, :, None]
                 q0, q1 = np.asarray(task.q_start)[:, None], np.asarray(task.q_goal)[:, None]
@@ -391,24 +402,27 @@ def figure(results: dict, table: dict, path: Path, title: str) -> None:
 def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 25,
         particles: int = 250, domains: tuple[str, ...] = ("pipes", "shelf"), out: Path = OUT,
         make_figure: bool = True, variants: tuple[str, ...] = tuple(VARIANTS),
-        estimators: tuple[str, ...] = ESTIMATORS, preset: str | None = None) -> dict:
+        estimators: tuple[str, ...] = ESTIMATORS, configs: dict | None = None) -> dict:
     """Evaluate every estimator × variant on one source's contacts; write and return the record.
-    For the loop source `contacts` is the number of scenes per domain."""
+    For the loop source `contacts` is the number of scenes per domain. configs: {domain: its
+    settings dataclass} (a domain not named: its defaults)."""
     t0 = time.perf_counter()
     robot = robot_lib.ur10e()
+    configs = {d: (configs or {}).get(d) or scene_lib.get_domain(d).config_class()
+               for d in domains}
     extra = {}
     if source == "uniform":
         _, groups, drawn = uniform_batches(robot, contacts, seed, batch)
         by_domain = None
         extra["drawn"] = drawn
     elif source == "loop":
-        by_domain = loop_batches(robot, contacts, seed, batch, domains, preset)
+        by_domain = loop_batches(robot, contacts, seed, batch, domains, configs)
         groups = None
     elif source == "mjx":
-        by_domain = mjx_batches(robot, contacts, seed, batch, list(domains))
+        by_domain = mjx_batches(robot, contacts, seed, batch, list(domains), configs=configs)
         groups = None
     else:
-        raise ValueError(f"--source must be loop, uniform or mjx, got {source!r}")
+        raise SettingError("source", source, " or ".join(SOURCES))
     built = localizers(estimators, variants, particles)
     if by_domain is None:
         results = {"all": evaluate(robot, groups, built, seed)}
@@ -424,7 +438,9 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
         extra["detection_delay_s"] = None if not len(delay) else dict(
             median=float(np.median(delay)), p90=float(np.percentile(delay, 90)), n=int(len(delay)))
     record = dict(
-        source=source, contacts=n, seed=seed, batch=batch, preset=preset,
+        source=source, contacts=n, seed=seed, batch=batch,
+        domain_configs=None if source == "uniform" else
+        {d: dataclasses.asdict(c) for d, c in configs.items()},
         noise_model=dict(
             posterior_residual_std=list(PosteriorConfig().residual_std),
             posterior_fit="RMS per joint of the observer's free-motion residual "
@@ -459,37 +475,41 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
     return record
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--source", choices=("loop", "uniform", "mjx"), default="loop")
-    ap.add_argument("--contacts", type=int, default=200,
-                    help="contacts (uniform), contacts per domain (mjx) or scenes per domain (loop)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--batch", type=int, default=25, help="contacts (uniform) or scenes per batch")
-    ap.add_argument("--particles", type=int, default=250)
-    ap.add_argument("--domains", default="pipes,shelf")
-    ap.add_argument("--preset", default=None, help="the domains' settings preset (default: theirs)")
-    ap.add_argument("--out", default=str(OUT))
-    ap.add_argument("--no-figure", action="store_true")
-    ap.add_argument("--variants", default=",".join(VARIANTS),
-                    help=f"comma-separated subset of: {', '.join(VARIANTS)}")
-    ap.add_argument("--estimators", default=",".join(ESTIMATORS),
-                    help=f"comma-separated subset of: {', '.join(ESTIMATORS)}")
-    args = ap.parse_args(argv)
-    if args.contacts < 1 or args.batch < 1 or args.particles < 1:
-        ap.error("--contacts, --batch and --particles must be >= 1")
-    variants = tuple(args.variants.split(","))
-    for v in variants:
-        if v not in VARIANTS:
-            ap.error(f"unknown variant {v!r}; known: {', '.join(VARIANTS)}")
-    estimators = tuple(args.estimators.split(","))
-    for e in estimators:
-        if e not in ESTIMATORS:
-            ap.error(f"unknown estimator {e!r}; known: {', '.join(ESTIMATORS)}")
-    run(args.source, args.contacts, args.seed, args.batch, args.particles,
-        tuple(args.domains.split(",")), Path(args.out), not args.no_figure, variants, estimators,
-        args.preset)
+def options(cfg: DictConfig) -> dict:
+    """Composed config -> `run`'s keyword arguments (plain values), checked."""
+    if cfg.source not in SOURCES:
+        raise SettingError("source", cfg.source, " or ".join(SOURCES))
+    for key in ("contacts", "batch", "particles"):
+        if cfg[key] < 1:
+            raise SettingError(key, cfg[key], ">= 1")
+    if cfg.seed < 0:
+        raise SettingError("seed", cfg.seed, ">= 0")
+    for key, known in (("variants", tuple(VARIANTS)), ("estimators", ESTIMATORS)):
+        chosen = tuple(cfg[key])
+        unknown = [v for v in chosen if v not in known]
+        if unknown or not chosen:
+            raise SettingError(key, list(chosen), f"a non-empty list of {', '.join(known)}")
+    domain = str(cfg.domain.name)
+    return dict(source=str(cfg.source), contacts=int(cfg.contacts), seed=int(cfg.seed),
+                batch=int(cfg.batch), particles=int(cfg.particles), domains=(domain,),
+                out=Path(value(cfg, "out")), make_figure=bool(cfg.figure),
+                variants=tuple(cfg.variants), estimators=tuple(cfg.estimators),
+                configs={domain: domain_config_of(cfg.domain)})
+
+
+def main(argv: list[str]) -> dict:
+    """`python -m experiments.contact_eval ARGV...` without a Hydra job (tests, notebooks)."""
+    return run(**options(compose("contact_eval", argv)))
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="contact_eval", version_base="1.3")
+@one_line_errors
+def cli(cfg: DictConfig) -> None:
+    run(**options(cfg))
 
 
 if __name__ == "__main__":
-    main()
+    launch(cli, "experiments.contact_eval", {
+        "--domains": "domain={} (one per job; -m domain=pipes,shelf for both)",
+        "--preset": "domain.preset={}", "--no-figure": "figure=false",
+        "--variants": "'variants=[{}]'", "--estimators": "'estimators=[{}]'"})

@@ -58,14 +58,12 @@ if [ "${ROWS:-1}" = 1 ] && [ -n "$rows" ] && [ "$(remaining)" -gt 60 ]; then
 fi
 if [ "$STATS" = 1 ]; then
   for d in pipes shelf; do
-    set_args=()
     o=$(python3 -m experiments.calibrate pick "$SWEEP" --scenes "$CAL_N" --chosen "$d") || continue
-    IFS=',' read -r -a kv <<< "$o"
-    for x in "${kv[@]}"; do set_args+=(--set "${x#domain.}"); done
+    IFS=',' read -r -a knobs <<< "$o"   # domain.KEY=VALUE,...
     [ "$(remaining)" -gt 60 ] || { echo "skip scene_stats $d: $(remaining) s left"; continue; }
     PYTHONPATH=/tmp/site:$PWD timeout "$(remaining)" python3 -m experiments.scene_stats \
-      --domain "$d" --scenes "$CAL_N" --plan-timeout 5 "${set_args[@]}" \
-      --out "results/device/scene_stats/$d.json" --figure "results/device/scene_stats/$d.png" \
+      domain="$d" scenes="$CAL_N" plan_timeout_s=5 "${knobs[@]}" \
+      out=results/device/scene_stats hydra.run.dir="results/device/scene_stats/$d-run" \
       2>&1 | tr '\r' '\n' | grep -v "^\s*$" | tail -15
   done
 fi

@@ -47,9 +47,10 @@ for st in "$@"; do
                  2>&1 | quiet 20 ;;
     accuracy)  # one run per domain, so a deadline keeps the domains already done
       for d in ${ACC_DOMAINS:-pipes shelf}; do
-        timeout "$(cap 600)" python3 -m experiments.contact_eval --source mjx --domains "$d" \
-          --contacts "${CONTACTS:-300}" --batch "${ACC_BATCH:-200}" --out results/contact \
-          ${ACC_VARIANTS:+--variants "$ACC_VARIANTS"} 2>&1 | quiet 25
+        timeout "$(cap 600)" python3 -m experiments.contact_eval source=mjx domain="$d" \
+          contacts="${CONTACTS:-300}" batch="${ACC_BATCH:-200}" out=results/contact \
+          hydra.run.dir="results/device/contact_eval/$d" \
+          ${ACC_VARIANTS:+"variants=[$ACC_VARIANTS]"} 2>&1 | quiet 25
       done ;;
     */*/*)
       if [ "${PARALLEL:-0}" = 1 ]; then row "$st" "$c" >"/tmp/row-${st//\//-}.log" 2>&1 &

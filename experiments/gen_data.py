@@ -1,12 +1,13 @@
 """Training data for the occupancy predictors (`blindjax.occupancy.data` describes a sample).
 A Hydra app over the same `domain` group as `experiments.run` (conf/gen_data.yaml):
 
-    python -m experiments.gen_data domain=pipes n=20000 [val=1000 test=1000 seed=0 batch=256
-        shard=1024 out=data/predictors] [noise_rad=0.25 edges=24 contact_mark=estimate ...]
+    python -m experiments.gen_data domain=pipes n=20000 out=data/predictors [val=1000
+        test=1000 seed=0 batch=256 shard=1024] [noise_rad=0.25 edges=24 contact_mark=estimate ...]
     python -m experiments.gen_data domain=shelf domain.preset=v1 domain.max_blockers=4
     python -m experiments.gen_data -m domain=pipes,shelf        # one job per domain
 
-Writes <out>/<domain>/manifest.json (with the domain's full settings, which `train` checks)
+Writes (out: the job's run directory unless given; `train` reads data/predictors unless given
+data=) <out>/<domain>/manifest.json (with the domain's full settings, which `train` checks)
 and bit-packed compressed shards <split>-<start>.npz (3 bits per voxel: free, contact, target;
 ~0.25 kB a sample compressed, measured on 256 CPU samples of each domain). A shard that
 exists is skipped, so a run cut off resumes where it stopped; data of other settings in the
@@ -27,7 +28,7 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 from blindjax.occupancy import data
-from experiments.app import compose, launch, one_line_errors
+from experiments.app import compose, launch, one_line_errors, value
 from experiments.config import (
     CONFIG_DIR,
     GEN_DATA_KEYS,
@@ -39,7 +40,7 @@ from experiments.config import (
 
 def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:
     """Composed config -> (run settings, DataConfig, the domain's settings dataclass)."""
-    run = {k: cfg[k] for k, _, _ in GEN_DATA_KEYS}
+    run = {k: cfg[k] for k, _, _ in GEN_DATA_KEYS if k != "out"}
     run["domain"] = str(cfg.domain.name)
     for key in ("n", "batch", "shard"):
         if run[key] < 1:
@@ -53,7 +54,9 @@ def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:
             raise SettingError(split, run[split], ">= 1 or null (max(batch, n // 16))")
     fields = {f.name for f in dataclasses.fields(data.DataConfig)}
     config = build_settings(data.DataConfig, {k: cfg[k] for k in fields}, "")
-    return run, config, domain_config_of(cfg.domain)
+    domain_config = domain_config_of(cfg.domain)
+    run["out"] = value(cfg, "out")
+    return run, config, domain_config
 
 
 def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) -> None:
@@ -154,4 +157,4 @@ def cli(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    launch(cli)
+    launch(cli, "experiments.gen_data")

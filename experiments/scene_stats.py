@@ -2,15 +2,19 @@
 region its obstacles fill, how the straight start-goal motion meets them, how much room the
 witness path has, and how often Ŵ_unknown's first plan reaches the goal untouched.
 
-    python -m experiments.scene_stats --domain pipes [--scenes 16 --preset v1 --seed 0]
-        [--set clearance=0.02 --set max_blockers=4] [--no-plan] [--out PATH.json]
+A Hydra app over the same `domain` group as `experiments.run` (conf/scene_stats.yaml):
 
-Prints a summary and writes results/scene_stats/<domain>_<settings>_<device>.json (the
-settings, per-scene values, their summaries, device, jax version) and histograms in
-results/figures/scene_stats_<domain>_<settings>_<device>.png (--figure). A scene takes about
-1 s to generate on a CPU and a batch of first plans tens of seconds: the default 16 scenes
-suit a CPU; pass --scenes 200 on a GPU. Scenes are seeds seed .. seed + n - 1, not filtered by
-the runner's solvability check.
+    python -m experiments.scene_stats domain=pipes [scenes=16 seed=0 plan=true
+        plan_timeout_s=60 capacity=262144 chunk=null out=DIR figure=true]
+    python -m experiments.scene_stats domain=shelf domain.preset=v1 domain.clearance=0.02
+    python -m experiments.scene_stats -m domain=pipes,shelf domain.max_blockers=4,8 plan=false
+
+Prints a summary and writes <out>/<domain>_<settings>_<device>.json (the settings, per-scene
+values, their summaries, device, jax version) and its histograms beside it as .png (figure=false:
+none); out defaults to the job's run directory (`out=results/scene_stats` to ship them). A scene
+takes about 1 s to generate on a CPU and a batch of first plans tens of seconds: the default 16
+scenes suit a CPU; give scenes=200 on a GPU. Scenes are seeds seed .. seed + n - 1, not filtered
+by the runner's solvability check.
 
 Per scene:
   fill                 occupied fraction of the unknown region (obstacles and target)
@@ -25,21 +29,22 @@ Per scene:
   first_plan           plan once from the start with Ŵ_unknown on an empty partial map (all
                        unknown at 0.5: nothing pruned), execute on the geometric backend:
                        "success" (goal reached, no contact), "contact", or the plan's failure
-                       (the plan has a wall-clock limit: --plan-timeout, machine dependent)
+                       (the plan has a wall-clock limit: plan_timeout_s, machine dependent)
 """
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import re
 import time
 from pathlib import Path
 
+import hydra
 import jax
 import jax.numpy as jnp
 import numpy as np
+from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
@@ -51,10 +56,10 @@ from blindjax.sim import GeometricBackend
 from blindjax.world import scenes as scene_lib
 from blindjax.world import signed_distance, swept_volume
 from blindjax.world.scenes import common, generate
+from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
+from experiments.config import CONFIG_DIR, SettingError, domain_config_of
 
-OUT = Path("results/scene_stats")
-FIGURES = Path("results/figures")
 WITNESS_STEPS = 8
 GEOMETRY = ("fill", "n_obstacles", "straight_collides", "straight_obstacles",
             "witness_clearance_m", "reserved_tube")
@@ -62,10 +67,10 @@ COUNTS = ("n_obstacles", "straight_obstacles")
 
 
 def settings(domain: str, preset: str | None = None, overrides: dict | None = None):
-    """The domain's settings: a preset (None = the defaults) with `overrides` replaced."""
-    dom = scene_lib.get_domain(domain)
-    base = dom.config_class() if preset is None else scene_lib.preset(domain, preset)
-    return dataclasses.replace(base, **(overrides or {}))
+    """The domain's settings: a preset (None = the defaults) with `overrides` replaced (the
+    rule of every entry point's `domain.preset=... domain.KNOB=...`)."""
+    return domain_config_of(OmegaConf.create(
+        {"name": domain, "preset": preset, "source": None, **(overrides or {})}))
 
 
 def _obstacles(scenes, i):
@@ -150,7 +155,7 @@ def summarize(per_scene: dict[str, list]) -> dict:
     return out
 
 
-def report(domain: str, n_scenes: int = 16, preset: str | None = "v1", seed: int = 0,
+def report(domain: str, n_scenes: int = 16, preset: str | None = None, seed: int = 0,
            overrides: dict | None = None, plan: bool = True, plan_timeout_s: float = 60.0,
            capacity: int = 2 ** 18, chunk: int | None = None) -> dict:
     """The statistics of scenes seed .. seed + n_scenes - 1 (see the module docstring).
@@ -237,16 +242,6 @@ def _slug(text: str) -> str:
     return re.sub(r"[^a-z0-9.]+", "-", text.lower()).strip("-")[:60]
 
 
-def _parse_overrides(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"--set takes field=value, got {item!r}")
-        out[key] = json.loads(value)
-    return out
-
-
 def print_summary(record: dict) -> None:
     print(f"{record['domain']} ({_settings_name(record)}): {record['scenes']} scenes on "
           f"{record['device']} in {record['seconds']:.0f} s")
@@ -258,41 +253,58 @@ def print_summary(record: dict) -> None:
             print(f"  {key:20s} {s}")
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m experiments.scene_stats",
-                                 description=__doc__.split("\n")[0],
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--domain", default="pipes", choices=scene_lib.domain_names())
-    ap.add_argument("--scenes", type=int, default=16)
-    ap.add_argument("--preset", default="v1", help="a preset of the domain's settings; "
-                    "'default' = the settings dataclass's defaults")
-    ap.add_argument("--set", dest="overrides", action="append", default=[],
-                    metavar="FIELD=VALUE", help="replace one setting (JSON value)")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-plan", dest="plan", action="store_false",
-                    help="skip the first Ŵ plans (geometry only)")
-    ap.add_argument("--plan-timeout", type=float, default=60.0)
-    ap.add_argument("--capacity", type=int, default=2 ** 18, help="node-table slots per plan")
-    ap.add_argument("--chunk", type=int, default=None)
-    ap.add_argument("--out", type=Path, default=None, help="the JSON path")
-    ap.add_argument("--figure", type=Path, default=None,
-                    help="the figure's path (default: beside --out, or results/figures/)")
-    args = ap.parse_args(argv)
-    preset = None if args.preset == "default" else args.preset
-    record = report(args.domain, args.scenes, preset, args.seed,
-                    _parse_overrides(args.overrides), args.plan, args.plan_timeout,
-                    args.capacity, args.chunk)
-    stem = f"{args.domain}_{_slug(_settings_name(record))}_{_slug(record['device'])}"
-    out = args.out or OUT / f"{stem}.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(record, indent=2) + "\n")
-    # beside the JSON when --out names one: a run elsewhere leaves the checkout's figures alone
-    default_fig = out.with_suffix(".png") if args.out else FIGURES / f"scene_stats_{stem}.png"
-    fig = figure(record, args.figure or default_fig)
+def options(cfg: DictConfig) -> dict:
+    """Composed config -> `report`'s keyword arguments and `out` (plain values)."""
+    for key in ("scenes", "capacity"):
+        if cfg[key] < 1:
+            raise SettingError(key, cfg[key], ">= 1")
+    if cfg.seed < 0:
+        raise SettingError("seed", cfg.seed, ">= 0")
+    if not cfg.plan_timeout_s > 0:
+        raise SettingError("plan_timeout_s", cfg.plan_timeout_s, "> 0")
+    if cfg.chunk is not None and cfg.chunk < 1:
+        raise SettingError("chunk", cfg.chunk, ">= 1 or null (8 on a CPU, all on a GPU)")
+    knobs = {k: v for k, v in OmegaConf.to_container(cfg.domain).items()
+             if k not in ("name", "preset", "source") and v is not None}
+    domain_config_of(cfg.domain)  # a bad knob or preset is refused before any scene is made
+    return dict(domain=str(cfg.domain.name), n_scenes=int(cfg.scenes), preset=cfg.domain.preset,
+                seed=int(cfg.seed), overrides=knobs, plan=bool(cfg.plan),
+                plan_timeout_s=float(cfg.plan_timeout_s), capacity=int(cfg.capacity),
+                chunk=cfg.chunk, out=Path(value(cfg, "out")), figure=bool(cfg.figure))
+
+
+def write(record: dict, out: Path, make_figure: bool = True) -> tuple[Path, Path | None]:
+    """<out>/<domain>_<settings>_<device>.json and its figure beside it (.png)."""
+    stem = f"{record['domain']}_{_slug(_settings_name(record))}_{_slug(record['device'])}"
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / f"{stem}.json"
+    path.write_text(json.dumps(record, indent=2) + "\n")
+    return path, figure(record, path.with_suffix(".png")) if make_figure else None
+
+
+def stats(cfg: DictConfig) -> dict:
+    opts = options(cfg)
+    out, make_figure = opts.pop("out"), opts.pop("figure")
+    record = report(**opts)
+    path, fig = write(record, out, make_figure)
     print_summary(record)
-    print(f"wrote {out} and {fig}")
-    return 0
+    print(f"wrote {path}" + (f" and {fig}" if fig else ""))
+    return record
+
+
+def main(argv: list[str]) -> dict:
+    """`python -m experiments.scene_stats ARGV...` without a Hydra job (tests, notebooks)."""
+    return stats(compose("scene_stats", argv))
+
+
+@hydra.main(config_path=str(CONFIG_DIR), config_name="scene_stats", version_base="1.3")
+@one_line_errors
+def cli(cfg: DictConfig) -> None:
+    stats(cfg)
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    launch(cli, "experiments.scene_stats", {
+        "--set": "domain.{}", "--preset": "domain.preset={}", "--no-plan": "plan=false",
+        "--plan-timeout": "plan_timeout_s={}",
+        "--figure": "figure=true (the figure goes beside the JSON, in out=)"})

@@ -37,7 +37,6 @@ import optax
 import orbax.checkpoint as ocp
 from flax import nnx
 from omegaconf import DictConfig
-from omegaconf.errors import InterpolationResolutionError
 from tqdm import tqdm
 
 from blindjax.occupancy import checkpoint as ckpt
@@ -48,6 +47,7 @@ from blindjax.occupancy.kinds import KINDS, get_kind
 from blindjax.occupancy.learned import DiffusionPredictorConfig
 from blindjax.occupancy.unet import cnn_features
 from experiments.app import compose, launch, one_line_errors
+from experiments.app import value as resolved
 from experiments.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
 
 DEFAULTS = {"predictor": "cnn", "domain": "pipes", "domain_asked": None,
@@ -61,12 +61,7 @@ def settings(cfg: DictConfig) -> dict:
     None."""
     run = {}
     for key, _, _ in TRAIN_KEYS:
-        try:
-            value = cfg[key]
-        except InterpolationResolutionError as e:
-            raise SettingError(key, "${hydra:runtime.output_dir}", "given outside a Hydra job",
-                               message=f"config key {key} defaults to the Hydra run directory: "
-                               f"give {key}=PATH when composing outside a Hydra job") from e
+        value = resolved(cfg, key)
         run[key] = tuple(value) if not isinstance(value, (str, int, float)) else value
     run["predictor"], run["domain"] = str(cfg.predictor.name), str(cfg.domain.name)
     if run["predictor"] not in KINDS:
@@ -86,6 +81,12 @@ def settings(cfg: DictConfig) -> dict:
 def data_domain(root: Path, run: dict) -> dict | None:
     """The data's domain settings from its manifest, refused where they differ from those
     asked for on the command line."""
+    if not (root / "manifest.json").is_file():
+        raise SettingError("data", run["data"], "a gen_data output", message=(
+            f"config key data={run['data']!r}: no training data for domain={run['domain']} "
+            f"({root / 'manifest.json'} is missing): write it with python -m "
+            f"experiments.gen_data domain={run['domain']} out={run['data']} (gen_data writes "
+            "into its own run directory unless out= is given), or give data=<that out>"))
     manifest = json.loads((root / "manifest.json").read_text())
     recorded, asked = manifest.get("domain_config"), run["domain_asked"]
     if manifest.get("domain", run["domain"]) != run["domain"]:
@@ -373,4 +374,4 @@ def cli(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
-    launch(cli)
+    launch(cli, "experiments.train")

@@ -4,6 +4,7 @@ distribution. References: the library's own presets (`scenes.preset`) and datacl
 
 import dataclasses
 import json
+import re
 import subprocess
 import sys
 
@@ -12,13 +13,14 @@ import pytest
 from blindjax.occupancy.data import DataConfig
 from blindjax.world import scenes
 from experiments import gen_data, train
-from experiments.app import compose
+from experiments.app import compose, old_flags
 from experiments.config import SettingError
 
 
-def test_gen_data_takes_a_domain_preset_and_knobs():
+def test_gen_data_takes_a_domain_preset_and_knobs(tmp_path):
     run, data_cfg, domain_cfg = gen_data.settings(compose("gen_data", [
-        "domain=shelf", "domain.preset=v1", "domain.max_blockers=3", "n=32", "noise_rad=0.1"]))
+        "domain=shelf", "domain.preset=v1", "domain.max_blockers=3", "n=32", "noise_rad=0.1",
+        f"out={tmp_path}"]))
     assert domain_cfg == dataclasses.replace(scenes.preset("shelf", "v1"), max_blockers=3)
     assert data_cfg == DataConfig(noise_rad=0.1)
     assert run["domain"] == "shelf" and run["n"] == 32 and run["val"] == run["test"] == 64
@@ -67,6 +69,14 @@ def test_train_uses_the_data_distribution_and_refuses_another(tmp_path):
         train.data_domain(root, asked)
 
 
+def test_train_without_data_says_how_to_make_it(tmp_path):
+    run = train.settings(compose("train", [f"data={tmp_path}", f"out={tmp_path}/o",
+                                           f"results={tmp_path}/r", "domain=shelf"]))
+    with pytest.raises(SettingError, match=re.escape(
+            f"experiments.gen_data domain=shelf out={tmp_path} (gen_data writes into its own run")):
+        train.data_domain(tmp_path / "shelf", run)
+
+
 def test_train_refuses_another_domain_and_untrained_kinds(tmp_path):
     root = _data_with(tmp_path, None)
     base = [f"data={tmp_path}", f"out={tmp_path}/o", f"results={tmp_path}/r"]
@@ -91,3 +101,19 @@ def test_the_command_lines_speak_hydra_and_say_user_errors_in_one_line(tmp_path)
     old = subprocess.run([sys.executable, "-m", "experiments.train", "widths=16,32"],
                          capture_output=True, text=True)
     assert old.returncode != 0 and "key=[value1,value2]" in old.stderr
+
+
+def test_old_argparse_flags_are_refused_with_the_new_spelling():
+    renamed = {"--set": "domain.{}", "--no-plan": "plan=false"}
+    for args, new in [(["domain=pipes", "--scenes", "3"], "write scenes=3"),
+                      (["--set", "clearance=0.02"], "write domain.clearance=0.02"),
+                      (["--no-plan"], "write plan=false"), (["--contacts=50"], "write contacts=50")]:
+        with pytest.raises(SystemExit, match=re.escape(new)):
+            old_flags(args, "experiments.scene_stats", renamed)
+    old_flags(["--cfg", "job", "-m", "domain=pipes,shelf", "scenes=3"], "x", renamed)  # Hydra's own
+    job = subprocess.run([sys.executable, "-m", "experiments.contact_eval", "--domains", "pipes"],
+                         capture_output=True, text=True)
+    assert job.returncode == 1 and job.stderr.strip() == (
+        "error: --domains is the old spelling: experiments.contact_eval is a Hydra app now; write "
+        "domain=pipes (one per job; -m domain=pipes,shelf for both) (python -m "
+        "experiments.contact_eval --help lists the keys)")

@@ -3,7 +3,9 @@ when the truth is altered, and the oracle's do, so the check can fail), the unif
 known free is the completed approach's certified free space and holds none of the obstacle,
 the variants, and tiny end-to-end runs of each source that write their record and figure."""
 
+import dataclasses
 import json
+import re
 
 import jax
 import jax.numpy as jnp
@@ -14,8 +16,12 @@ import blindjax.robot as R
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
 from blindjax.contact.oracle import OracleLocalizer
 from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
+from blindjax.errors import ConfigError
 from blindjax.world import certified_free
+from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
+from experiments.app import compose
+from experiments.config import CONTACT_EVAL_KEYS
 
 ROBOT = R.ur10e()
 
@@ -116,6 +122,20 @@ def _check_record(tmp_path, record, source, keys):
     return saved
 
 
+def test_the_app_defaults_to_every_variant_and_refuses_unknown_ones(tmp_path):
+    assert dict((k, d) for k, _, d in CONTACT_EVAL_KEYS)["variants"] == tuple(ce.VARIANTS)
+    opts = ce.options(compose("contact_eval", [f"out={tmp_path}", "domain=shelf",
+                                               "domain.preset=v1"]))
+    assert opts["variants"] == tuple(ce.VARIANTS) and opts["domains"] == ("shelf",)
+    for args, message in [(["source=real"], "config key source='real': must be loop or uniform"),
+                          (["contacts=0"], "config key contacts=0: must be >= 1"),
+                          (["variants=[none,most]"], "config key variants=['none', 'most']"),
+                          (["estimators=[]"], "config key estimators=[]: must be a non-empty"),
+                          (["domain.clearance=-1"], "config key domain.clearance=-1.0")]:
+        with pytest.raises(ConfigError, match=re.escape(message)):
+            ce.options(compose("contact_eval", args + [f"out={tmp_path}"]))
+
+
 @pytest.mark.slow  # ~1-2 min on 2 CPU cores: the localizers compile
 def test_a_tiny_uniform_run_writes_its_record_and_figure(tmp_path):
     record = ce.run("uniform", contacts=4, seed=1, batch=4, particles=16, out=tmp_path,
@@ -126,9 +146,12 @@ def test_a_tiny_uniform_run_writes_its_record_and_figure(tmp_path):
 
 @pytest.mark.slow  # a few minutes on 2 CPU cores: CHS plans, then the localizers compile
 def test_a_tiny_loop_run_writes_its_record_and_figure(tmp_path):
-    record = ce.run("loop", contacts=2, seed=0, batch=2, particles=16, out=tmp_path,
-                    variants=("none", "all"), domains=("pipes",))
+    """Through the Hydra app's compose path: the domain group's settings reach the scenes."""
+    record = ce.main(["source=loop", "contacts=2", "seed=0", "batch=2", "particles=16",
+                      f"out={tmp_path}", "variants=[none,all]", "domain=pipes",
+                      "domain.max_blockers=5"])
     _check_record(tmp_path, record, "loop", ["pipes"])
+    assert record["domain_configs"]["pipes"] == dataclasses.asdict(PipesConfig(max_blockers=5))
     jax.clear_caches()
 
 

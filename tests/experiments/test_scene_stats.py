@@ -3,15 +3,19 @@ primitives, the swept volume stamped sphere by sphere from the voxelization rule
 every unknown voxel centre to every kept witness sphere."""
 
 import json
+import re
+from pathlib import Path
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import blindjax.robot as R
+from blindjax.errors import ConfigError
 from blindjax.world import BOX, CYLINDER, n_samples, swept_margin
 from blindjax.world.scenes import ROLE, common, generate, preset, sample_seeds
 from experiments import scene_stats
+from experiments.app import compose
 
 ROBOT = R.ur10e()
 
@@ -124,12 +128,24 @@ def test_first_plan_outcomes():
     assert rec["summary"]["first_plan_success"] == 1.0
 
 
-def test_out_elsewhere_puts_the_figure_beside_it_not_in_the_checkout(record, tmp_path):
-    before = set(scene_stats.FIGURES.glob("*")) if scene_stats.FIGURES.exists() else set()
-    out = tmp_path / "stats" / "pipes.json"
-    assert scene_stats.main(["--domain", "pipes", "--scenes", "2", "--seed", "5", "--no-plan",
-                             "--out", str(out)]) == 0
-    assert json.loads(out.read_text())["seeds"] == record["seeds"]
-    assert out.with_suffix(".png").stat().st_size > 1000
-    after = set(scene_stats.FIGURES.glob("*")) if scene_stats.FIGURES.exists() else set()
-    assert after == before
+def test_the_app_writes_into_out_not_the_checkout(record, tmp_path):
+    figures = Path("results/figures")
+    before = set(figures.glob("*"))
+    out = tmp_path / "stats"
+    got = scene_stats.main(["domain=pipes", "domain.preset=v1", "scenes=2", "seed=5",
+                            "plan=false", f"out={out}"])
+    assert got["per_scene"] == record["per_scene"] and got["config"] == record["config"]
+    (path,) = out.glob("pipes_v1_*.json")
+    assert json.loads(path.read_text())["seeds"] == record["seeds"]
+    assert path.with_suffix(".png").stat().st_size > 1000
+    assert set(figures.glob("*")) == before
+
+
+@pytest.mark.parametrize("args, message", [
+    (["scenes=0"], "config key scenes=0: must be >= 1"),
+    (["domain.max_blockers=-1"], "config key domain.max_blockers=-1: must be >= 0"),
+    (["domain.preset=nope"], "config key domain.preset='nope': must be one of"),
+])
+def test_bad_settings_are_refused_naming_the_key(args, message, tmp_path):
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        scene_stats.options(compose("scene_stats", args + [f"out={tmp_path}"]))

@@ -41,6 +41,7 @@ for step in "$@"; do
   t0=$(date +%s)
   case $what in
     data) timeout "$c" python3 -m experiments.gen_data domain="$a" n="$b" batch="${GEN_BATCH:-256}" shard=2048 \
+            out=data/predictors hydra.run.dir="results/device/gen_data/$a" \
             2>&1 | tr '\r' '\n' | grep -E "^\{|Error|100%" | tail -3 ;;
     cnn|diffusion)
       # shellcheck disable=SC2086

@@ -11,7 +11,9 @@
 #              100) into results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT (resumes: finished
 #              batches are skipped)
 # Sizes (env): CPF_BATCHES, STEP_BATCHES, ITER_BATCH, CONTACTS, ACC_BATCH, ROW_N, BATCH; a CPU
-# dry run: SKIP_WHEELS=1 OUT=/tmp/dry and tiny sizes.
+# dry run: SKIP_WHEELS=1 OUT=/tmp/dry and tiny sizes. ACC_ESTIMATORS=cpf leaves out the exhaustive
+# posterior (93 s a variant for 150 contacts on an H100). Give the device call a limit of at least
+# DEADLINE + 40 s: the deadline counts from the script's start, and the tar comes after it.
 # Bench JSON come back loose in $OUT as they are written; the rest in $OUT/results.tgz.
 set -uo pipefail
 DEADLINE=${1:-540}
@@ -47,10 +49,11 @@ for st in "$@"; do
                  2>&1 | quiet 20 ;;
     accuracy)  # one run per domain, so a deadline keeps the domains already done
       for d in ${ACC_DOMAINS:-pipes shelf}; do
+        if [ "$(left)" -lt 60 ]; then echo "skip accuracy $d: $(left) s left"; continue; fi
         timeout "$(cap 600)" python3 -m experiments.contact_eval source=mjx domain="$d" \
           contacts="${CONTACTS:-300}" batch="${ACC_BATCH:-200}" out=results/contact \
           hydra.run.dir="results/device/contact_eval/$d" \
-          ${ACC_VARIANTS:+"variants=[$ACC_VARIANTS]"} 2>&1 | quiet 25
+          ${ACC_VARIANTS:+"variants=[$ACC_VARIANTS]"} ${ACC_ESTIMATORS:+"estimators=[$ACC_ESTIMATORS]"} 2>&1 | quiet 25
       done ;;
     */*/*)
       if [ "${PARALLEL:-0}" = 1 ]; then row "$st" "$c" >"/tmp/row-${st//\//-}.log" 2>&1 &

@@ -1,9 +1,11 @@
 # Sourced by the device scripts (device_run.sh, device_bench.sh) after they set DEADLINE:
-# the deadline helpers `left` (seconds left) and `cap N` (N or what is left, the smaller),
+# the deadline helpers `left` (seconds left) and `cap N` (N or what is left, the smaller, at
+# least 1),
 # the carried wheels installed into /tmp/site, the environment, and the GPU named.
 start=$(date +%s)
 left() { echo $((DEADLINE - ($(date +%s) - start))); }
-cap() { local l; l=$(left); echo $((l < $1 ? l : $1)); }
+# never 0: `timeout 0` means no limit at all (an unbounded stage killed issue 26's call)
+cap() { local l; l=$(left); l=$((l < $1 ? l : $1)); echo $((l < 1 ? 1 : l)); }
 
 # SKIP_WHEELS=1: no install (a CPU dry run in an environment that has the packages).
 if [ "${SKIP_WHEELS:-0}" != 1 ]; then

@@ -227,6 +227,7 @@ def test_wunknown_contacts_never_mark_where_the_robot_stands(task):
     assert np.isfinite(np.asarray(cost)).any()
 
 
+@pytest.mark.slow  # 58 s: its own compile of the loop with another planner
 def test_freespace_replans_around_the_voxels_its_contacts_marked(task):
     """The free-space assumption (a planner that is one file plus its registration): scene 1,
     nothing in the way, in one iteration; scene 0 around its pipe, each contact marking the

@@ -224,6 +224,8 @@ def _assert_log_holds_everything(out):
     assert out["events"][-1] == "fault" and out["fault"]["reason"] == out["reason"], summary
 
 
+# The fault cases share one child process (49 s, run alone): the slow tier.
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["protective_stop", "emergency_stop", "nan"])
 def test_a_controller_fault_stops_the_trial_and_keeps_the_log(fault_runs, case):
     out = fault_runs[case]
@@ -240,6 +242,7 @@ def test_a_controller_fault_stops_the_trial_and_keeps_the_log(fault_runs, case):
         assert "stopJ not sent" in out["stop"] and "stopj" not in out["emulator_commands"]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case,reason", [("sigint", "interrupted"), ("sigterm", "terminated")])
 def test_sigint_and_sigterm_mid_motion_stop_the_arm_within_its_braking_time(fault_runs, case, reason):
     out = fault_runs[case]
@@ -259,6 +262,7 @@ def test_sigint_and_sigterm_mid_motion_stop_the_arm_within_its_braking_time(faul
     assert out["moved_after"] < 1e-3 and out["runtime_state"] == 1
 
 
+@pytest.mark.slow
 def test_a_frozen_client_is_stopped_by_the_controllers_watchdog(fault_runs):
     out = fault_runs["freeze"]
     events = {e["kind"]: e for e in out["emulator_events"] if e["kind"] != "at_rest"} | {

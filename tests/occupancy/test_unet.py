@@ -1,5 +1,7 @@
 """The 3D U-Net: shapes, input checks, and the BCE + entropy loss against a closed form."""
 
+import dataclasses
+
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -19,7 +21,8 @@ def test_unet_maps_a_grid_to_logits_of_the_same_grid():
 
 
 def test_unet_with_timestep_embedding():
-    cfg = UNetConfig(in_channels=4, widths=(4, 8, 8, 8), kernels=(5, 3, 3), temb_dim=6)
+    # TINY's layers (their initializers are already compiled) plus the embedding
+    cfg = dataclasses.replace(TINY, in_channels=4, temb_dim=6)
     model = UNet(cfg, rngs=nnx.Rngs(0))
     y = model(jnp.zeros((1, 8, 16, 8, 4)), jnp.ones((1, 6)))
     assert y.shape == (1, 8, 16, 8)

@@ -441,6 +441,7 @@ def test_settings_reach_the_generator_and_regenerate(pipes):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
 
 
+@pytest.mark.slow  # 50 s: 33+ attempts of the hardest setting's generator
 def test_a_constrained_setting_gets_the_attempts_it_needs():
     # The calibration's hardest pipes setting accepts ~8 % of attempts; this seed's first valid
     # scene comes after its 32nd attempt, where sample_seeds used to give up (a 100-scene job of

@@ -1,0 +1,13 @@
+- experiment=table1
+- domain=shelf
+- planner=chs
+- n_scenes=24
+- batch_size=8
+- domain.clearance=0.0
+- domain.direct_probability=0.0
+- domain.max_blockers=8
+- domain.blocker_points=12
+- loop.plan_max_expansions=40000
+- loop.plan_timeout_s=900
+- loop.pop_batch=64
+- loop.capacity=524288

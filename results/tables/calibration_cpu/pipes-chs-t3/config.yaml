@@ -1,21 +1,22 @@
 domain:
-  name: shelf
+  name: pipes
   preset: null
   source: null
   clearance: 0.0
   clearance_from_link: null
   direct_probability: 0.0
   entry_offset: null
-  min_partitions: null
-  max_partitions: null
-  min_objects: null
-  max_objects: null
+  min_pipes: null
+  max_pipes: null
+  span_fraction: null
+  radius_min: null
+  radius_max: null
   max_blockers: 8
   blocker_points: 12
-  partition_gap: null
-  object_gap: null
-  partition_candidates: null
-  object_candidates: null
+  pipe_gap: null
+  target_gap: null
+  span_candidates: null
+  other_candidates: null
 planner:
   name: chs
   n_samples: 4

@@ -1,6 +1,7 @@
 """Scene-difficulty calibration against the paper's CHS row (issue 23).
 
-Each candidate setting is a set of domain knobs (`SETTINGS`, tags t1..t3 from easy to hard);
+Each candidate setting is a set of domain knobs (`SETTINGS`, tags t1..t3 from easy to hard,
+shared by the domains; `DOMAIN_SETTINGS`, one domain's own, e.g. shelf t4);
 one CHS job of `experiment=table1` per domain and setting runs into SWEEP/<domain>-chs-<tag>.
 This script reads those jobs, scores every setting by its distance to the paper's CHS row,
 
@@ -9,7 +10,7 @@ This script reads those jobs, scores every setting by its distance to the paper'
 and picks per domain the setting with the lowest score (only complete jobs compete). CMAX and
 Ŵ are held out: they are never looked at here.
 
-    python -m experiments.calibrate overrides TAG          # the Hydra overrides of a setting
+    python -m experiments.calibrate overrides TAG [--domain D]  # the Hydra overrides of a setting
     python -m experiments.calibrate pick SWEEP [--scenes 100] [--out calibration.json]
         [--chosen DOMAIN]   # print only DOMAIN's chosen overrides (for a shell script)
     python -m experiments.calibrate todo SWEEP calibration|rows [--planners chs,cmax]
@@ -35,6 +36,12 @@ SETTINGS = {
     "t2": {"clearance": 0.01, "direct_probability": 0.0, "max_blockers": 6},
     "t3": {"clearance": 0.0, "direct_probability": 0.0, "max_blockers": 8, "blocker_points": 12},
 }
+# Settings one domain alone has (its own knobs), run after the shared ones: t3 did not make the
+# shelves harder than t2 for CHS (success 0.83 against the paper's 0.52).
+DOMAIN_SETTINGS = {
+    "shelf": {"t4": {"clearance": 0.0, "direct_probability": 0.0, "max_blockers": 12,
+                     "blocker_points": 16, "min_partitions": 2, "min_objects": 9}},
+}
 ORDER = ("t2", "t3", "t1")
 CALIBRATION_SCENES = 100
 ROW_SCENES = 200
@@ -42,11 +49,23 @@ SUCCESS_TOL = 0.10
 ITERS_TOL = 0.25
 
 
-def overrides(tag: str) -> str:
-    """`domain.k=v,...` of a setting, as device_run.sh's stage specs take them."""
-    if tag not in SETTINGS:
-        raise SystemExit(f"unknown setting {tag!r}: one of {', '.join(SETTINGS)}")
-    return ",".join(f"domain.{k}={v}" for k, v in SETTINGS[tag].items())
+def settings_of(domain: str) -> dict:
+    """The candidate settings of `domain`: the shared ones, then its own."""
+    return {**SETTINGS, **DOMAIN_SETTINGS.get(domain, {})}
+
+
+def order_of(domain: str) -> tuple:
+    return ORDER + tuple(DOMAIN_SETTINGS.get(domain, {}))
+
+
+def overrides(tag: str, domain: str | None = None) -> str:
+    """`domain.k=v,...` of a setting (of `domain`, or a shared one), as device_run.sh's stage
+    specs take them."""
+    known = settings_of(domain) if domain else SETTINGS
+    if tag not in known:
+        raise SystemExit(f"unknown setting {tag!r}"
+                         f"{f' of {domain}' if domain else ''}: one of {', '.join(known)}")
+    return ",".join(f"domain.{k}={v}" for k, v in known[tag].items())
 
 
 def score(success: float, iters: float, domain: str) -> float:
@@ -59,7 +78,7 @@ def pick(sweep: Path, scenes: int) -> dict:
     out = {}
     for domain in DOMAINS:
         rows = []
-        for tag, knobs in SETTINGS.items():
+        for tag, knobs in settings_of(domain).items():
             job = sweep / f"{domain}-chs-{tag}"
             row = {"tag": tag, "knobs": knobs, "job": str(job), "n": 0}
             if job.is_dir():
@@ -97,12 +116,12 @@ def todo(sweep: Path, what: str, planners: list[str], calibration_scenes: int = 
     (k=v,...) is appended to every job's overrides."""
     tail = f",{extra}" if extra else ""
     if what == "calibration":
-        return [f"{d}/chs@{t}:{overrides(t)}{tail}" for t in ORDER for d in DOMAINS
+        return [f"{d}/chs@{t}:{overrides(t, d)}{tail}" for d in DOMAINS for t in order_of(d)
                 if n_trials(sweep / f"{d}-chs-{t}") < calibration_scenes]
     result = pick(sweep, calibration_scenes)
     if not all(r["all_complete"] for r in result.values()):
         return []
-    return [f"{d}/{p}@paper:{overrides(result[d]['chosen'])}{tail}" for p in planners
+    return [f"{d}/{p}@paper:{overrides(result[d]['chosen'], d)}{tail}" for p in planners
             for d in DOMAINS if n_trials(sweep / f"{d}-{p}-paper") < row_scenes]
 
 
@@ -111,6 +130,7 @@ def main(argv=None) -> int:
     sub = ap.add_subparsers(dest="cmd", required=True)
     o = sub.add_parser("overrides")
     o.add_argument("tag")
+    o.add_argument("--domain", choices=DOMAINS, default=None)
     p = sub.add_parser("pick")
     p.add_argument("sweep", type=Path)
     p.add_argument("--scenes", type=int, default=CALIBRATION_SCENES)
@@ -129,7 +149,7 @@ def main(argv=None) -> int:
                             args.calibration_scenes, args.row_scenes, args.extra)))
         return 0
     if args.cmd == "overrides":
-        print(overrides(args.tag))
+        print(overrides(args.tag, args.domain))
         return 0
     result = pick(args.sweep, args.scenes)
     if args.out:
@@ -140,7 +160,7 @@ def main(argv=None) -> int:
         if tag is None or not result[args.chosen]["all_complete"]:
             print(f"calibration of {args.chosen} is not complete", file=sys.stderr)
             return 1
-        print(overrides(tag))
+        print(overrides(tag, args.chosen))
         return 0
     for domain, r in result.items():
         print(f"{domain}: paper CHS {r['paper_chs']}, chosen {r['chosen']}")

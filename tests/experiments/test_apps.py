@@ -30,7 +30,7 @@ def test_gen_data_takes_a_domain_preset_and_knobs(tmp_path):
     (["n=0"], "config key n=0: must be >= 1"),
     (["edges=0"], "config key edges=0: must be >= 1"),
     (["domain.max_blockers=-1"], "config key domain.max_blockers=-1: must be >= 0"),
-    (["domain.preset=nope"], "config key domain.preset='nope': must be one of v1"),
+    (["domain.preset=nope"], "config key domain.preset='nope': must be one of paper, v1"),
 ])
 def test_gen_data_refuses_bad_settings_naming_the_key(args, message):
     with pytest.raises(SettingError, match=message.replace("(", r"\(").replace(")", r"\)")):

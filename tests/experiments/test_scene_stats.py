@@ -2,6 +2,7 @@
 primitives, the swept volume stamped sphere by sphere from the voxelization rule, distances from
 every unknown voxel centre to every kept witness sphere."""
 
+import dataclasses
 import json
 import re
 from pathlib import Path
@@ -113,7 +114,7 @@ def test_summary_and_files(record, tmp_path):
 
 def test_settings_take_presets_and_overrides():
     cfg = scene_stats.settings("shelf", "v1", {"clearance": 0.02, "max_blockers": 4})
-    assert cfg == preset("shelf", "v1").__class__(clearance=0.02, max_blockers=4)
+    assert cfg == dataclasses.replace(preset("shelf", "v1"), clearance=0.02, max_blockers=4)
     with pytest.raises(ValueError, match="direct_probability=2"):
         scene_stats.settings("pipes", None, {"direct_probability": 2})
 

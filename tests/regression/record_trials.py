@@ -28,7 +28,7 @@ CASES = [("pipes", "chs"), ("pipes", "wunknown"), ("shelf", "chs"), ("shelf", "w
 OVERRIDES = ["~experiment", "n_scenes=8", "batch_size=8", "seed=11", "loop.max_iters=4",
              "loop.plan_timeout_s=600"]  # and the default node table: 2^16 slots, 64 pops a step
 # What reproduces 77dde02 where a later default differs (that commit had no such key).
-LEGACY = ["loop.contact_mark=snapped"]
+LEGACY = ["loop.contact_mark=snapped", "domain.preset=v1"]
 TIMING = ("plan_s", "plan_wall_s", "exec_s", "pred_s", "contact_s", "total_s", "batch_wall_s", "n_devices")
 FLOAT_COLUMNS = ("path_length",)
 

@@ -331,13 +331,15 @@ V1_EXACT = ("kind", "valid", "label")
 V1_FLOAT = ("q_start", "q_goal", "witness", "pose", "size")
 
 
-def test_default_settings_are_the_v1_preset():
-    """Until the calibration changes the defaults; then this test goes and the fingerprint
-    test below keeps "v1" pinned."""
-    for name in ("pipes", "shelf", "empty"):
+def test_default_settings_are_the_paper_preset():
+    """The calibrated `paper` preset is the default of pipes and shelf (the fingerprint test
+    below keeps "v1" pinned); the empty domain has only v1."""
+    for name, default in (("pipes", "paper"), ("shelf", "paper"), ("empty", "v1")):
         dom = get_domain(name)
-        assert dom.config_class() == preset(name, "v1")
-        assert hash(dom.config_class()) == hash(preset(name, "v1"))
+        assert dom.config_class() == preset(name, default)
+        assert hash(dom.config_class()) == hash(preset(name, default))
+    assert preset("pipes", "paper") != preset("pipes", "v1")
+    assert preset("shelf", "paper") != preset("shelf", "v1")
     assert get_domain("pipes").n_primitives(PipesConfig(max_pipes=7)) == \
         get_domain("pipes").n_primitives() - 5
 
@@ -404,8 +406,8 @@ def test_settings_are_plain_hashable_values_of_their_domain():
         PipesConfig(clearance=0.0, max_pipes=9))
     with pytest.raises(TypeError, match="PipesConfig, got ShelfConfig"):
         sample_one("pipes", 0, ShelfConfig())
-    with pytest.raises(ValueError, match="no preset 'paper'; presets: v1"):
-        preset("pipes", "paper")
+    with pytest.raises(ValueError, match="no preset 'v2'; presets: paper, v1"):
+        preset("pipes", "v2")
 
 
 def _witness_gap(scenes, i, first_link):

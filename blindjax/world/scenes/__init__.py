@@ -9,8 +9,9 @@
 Domains live in a registry (`register_domain`, `domain_names`, `get_domain`); "pipes",
 "shelf" and the trivial "empty" (cabinet + valve, for fast tests) are built in. Each domain's
 settings dataclass (`get_domain(name).config_class`: `PipesConfig`, `ShelfConfig`,
-`EmptyConfig`) holds the knobs of how constrained its scenes are; `preset(name, "v1")` is
-the distribution before those settings existed.
+`EmptyConfig`) holds the knobs of how constrained its scenes are. Its defaults are the
+`preset(name, "paper")` of pipes and shelf (calibrated against the paper's CHS row);
+`preset(name, "v1")` is the distribution before those settings existed.
 """
 
 from blindjax.world.scenes import pipes as _pipes  # noqa: F401  (registers pipes, empty)

@@ -37,6 +37,8 @@ Y_RANGE = (-0.26, 0.26)
 @dataclasses.dataclass(frozen=True)
 class PipesConfig(CorridorConfig):
     """How constrained a pipes scene is (`CorridorConfig` has the corridor and entry knobs).
+    The defaults are the `paper` preset: clearance, direct_probability and max_blockers as
+    calibrated against the paper's CHS row (results/tables/calibration_cpu).
 
     min_pipes, max_pipes: pipe segments per scene (paper: 5-12); span_fraction of them span
       the cabinet wall to wall. radius_min, radius_max: pipe radius (m).
@@ -47,12 +49,14 @@ class PipesConfig(CorridorConfig):
       checks are taken, so tighter settings may need more to fill the pipe count.
     """
 
+    clearance: float = 0.02
+    direct_probability: float = 0.1
     min_pipes: int = 5
     max_pipes: int = 12
     span_fraction: float = 0.6
     radius_min: float = 0.01
     radius_max: float = 0.03
-    max_blockers: int = 2
+    max_blockers: int = 4
     blocker_points: int = 8
     pipe_gap: float = 0.005
     target_gap: float = 0.01
@@ -276,10 +280,16 @@ def populate_empty(key, layout, spheres, config: EmptyConfig):
 
 _walls, _wall_labels = common.cabinet_walls(CAB, face_frame=True, counter=True)
 
-# Named settings. "v1": the distribution before the settings existed (commit 29a414e), spelled
-# out so that it stays put when the defaults change. Add a preset (e.g. a calibrated "paper")
-# as one more entry.
+# Named settings, each spelled out so that it stays put when the defaults change. "paper": the
+# defaults, calibrated against the paper's CHS row (experiments/calibrate.py setting t1, chosen
+# on 24 CPU scenes: results/tables/calibration_cpu). "v1": the distribution before the settings
+# existed (commit 29a414e).
 PRESETS = {
+    "paper": PipesConfig(clearance=0.02, clearance_from_link=3, direct_probability=0.1,
+                         entry_offset=0.12, min_pipes=5, max_pipes=12, span_fraction=0.6,
+                         radius_min=0.01, radius_max=0.03, max_blockers=4, blocker_points=8,
+                         pipe_gap=0.005, target_gap=0.01, span_candidates=40,
+                         other_candidates=32),
     "v1": PipesConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.35,
                       entry_offset=0.12, min_pipes=5, max_pipes=12, span_fraction=0.6,
                       radius_min=0.01, radius_max=0.03, max_blockers=2, blocker_points=8,

@@ -3,10 +3,11 @@ how constrained a scene is, with its default and its validation (`PipesConfig`, 
 `EmptyConfig`, all built on `CorridorConfig` below).
 
 The settings are static for jit (hashable); scene i depends only on (seeds[i], settings). Each
-domain also names presets (`Domain.presets`, `preset(domain, name)`): "v1" is the distribution
-every result before these settings existed (commit 29a414e) was produced with, kept so that
-those results stay reproducible.
-A new preset (e.g. a calibrated "paper" one) is one more entry in the domain module's `PRESETS`.
+domain also names presets (`Domain.presets`, `preset(domain, name)`): "paper" (pipes and
+shelf) is the dataclasses' defaults, calibrated against the paper's CHS row; "v1" is the
+distribution every result before these settings existed (commit 29a414e) was produced with,
+kept so that those results stay reproducible. A new preset is one more entry in the domain
+module's `PRESETS`.
 """
 
 import dataclasses

@@ -36,8 +36,9 @@ _X_FRONT = CAB.lo[0]
 
 @dataclasses.dataclass(frozen=True)
 class ShelfConfig(CorridorConfig):
-    """How constrained a shelf scene is (`CorridorConfig` has the corridor and entry knobs;
-    direct_probability defaults to 0.25 here).
+    """How constrained a shelf scene is (`CorridorConfig` has the corridor and entry knobs).
+    The defaults are the `paper` preset: clearance, direct_probability and max_blockers as
+    calibrated against the paper's CHS row (results/tables/calibration_cpu).
 
     min_partitions, max_partitions: boards per scene (paper: 1-4), the board holding the
       target included. min_objects, max_objects: household objects (paper: 6-12).
@@ -49,12 +50,13 @@ class ShelfConfig(CorridorConfig):
       the checks are taken, so tighter settings may need more to fill the counts.
     """
 
-    direct_probability: float = 0.25
+    clearance: float = 0.01
+    direct_probability: float = 0.0
     min_partitions: int = 1
     max_partitions: int = 4
     min_objects: int = 6
     max_objects: int = 12
-    max_blockers: int = 2
+    max_blockers: int = 6
     blocker_points: int = 8
     partition_gap: float = 0.005
     object_gap: float = 0.002
@@ -257,10 +259,15 @@ def _far_points(direct_spheres, witness_spheres, n):
 
 _walls, _wall_labels = common.cabinet_walls(CAB, face_frame=False, counter=False)
 
-# Named settings. "v1": the distribution before the settings existed (commit 29a414e), spelled
-# out so that it stays put when the defaults change. Add a preset (e.g. a calibrated "paper")
-# as one more entry.
+# Named settings, each spelled out so that it stays put when the defaults change. "paper": the
+# defaults, calibrated against the paper's CHS row (experiments/calibrate.py setting t2, chosen
+# on 24 CPU scenes: results/tables/calibration_cpu). "v1": the distribution before the settings
+# existed (commit 29a414e).
 PRESETS = {
+    "paper": ShelfConfig(clearance=0.01, clearance_from_link=3, direct_probability=0.0,
+                         entry_offset=0.12, min_partitions=1, max_partitions=4, min_objects=6,
+                         max_objects=12, max_blockers=6, blocker_points=8, partition_gap=0.005,
+                         object_gap=0.002, partition_candidates=48, object_candidates=96),
     "v1": ShelfConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.25,
                       entry_offset=0.12, min_partitions=1, max_partitions=4, min_objects=6,
                       max_objects=12, max_blockers=2, blocker_points=8, partition_gap=0.005,

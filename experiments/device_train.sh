@@ -4,15 +4,20 @@
 #   bash experiments/device_train.sh STEP [STEP...]
 # Steps, run in order:
 #   data:DOMAIN:N:SECONDS     gen_data with N training samples (val/test N/16), cut at SECONDS;
-#                             shards already there are kept, so the next call resumes
+#                             shards already there are kept, so the next call resumes.
+#                             N=auto: a 3-batch probe measures samples/s (after its compiling
+#                             first call) and N is what fits 85 % of the SECONDS left (whole
+#                             shards of 2048, at least DATA_MIN (2048), at most DATA_MAX (65536))
 #   cnn:DOMAIN:MINUTES        experiments.train predictor=cnn, stopping after MINUTES of
 #   diffusion:DOMAIN:MINUTES  training (resumes from results/device/train, then writes the
 #                             shipped checkpoint, metrics JSON and figure)
-#   bench                     experiments.bench_predictors on the shipped checkpoints
+#   bench                     experiments.bench_predictors on the shipped checkpoints (cut at
+#                             BENCH_S, default 300 s; its lines are printed as it goes)
 # EXTRA_TRAIN (env) adds key=value settings to every train step, e.g. "batch=64 lr=2e-3";
 # GEN_BATCH (env, default 256) is gen_data's batch.
-# Back in $OUT: predictors.tgz (metrics JSON, figures, bench JSON), ckpt_<kind>_<domain>.tgz
-# (the shipped checkpoints) and data.tgz (the data set, ~0.25 kB a sample). The resumable
+# Back in $OUT: predictors.tgz (metrics JSON, figures, bench JSON, gen_data's samples/s in
+# results/bench/gen_data_<domain>.json), ckpt_<kind>_<domain>.tgz (the shipped checkpoints)
+# and data_<domain>.tgz (the data set, ~0.25 kB a sample). The resumable
 # training state stays in results/device/train on the machine (params + Adam + best: ~17 MB
 # a model, over the return limit): a warm machine resumes, a fresh one starts that model over.
 # Back here: for f in FILES_AT/*.tgz; do tar xzf "$f"; done   (then carry "data" next time)
@@ -26,13 +31,15 @@ export JAX_COMPILATION_CACHE_DIR=$PWD/results/device/jax_cache
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 mkdir -p results/bench results/predictors data/predictors "$JAX_COMPILATION_CACHE_DIR"
-pack() {  # at most 6 files, each under 16 MB (a checkpoint of the default widths is ~4.5 MB)
+pack() {  # at most 8 files, each under 16 MB (a checkpoint of the default widths is ~4.5 MB)
   tar czf "$OUT/predictors.tgz" results/predictors results/figures/predictor_* \
-    results/bench/predictors_* 2>/dev/null
+    results/bench/predictors_* results/bench/gen_data_* 2>/dev/null
   for d in results/checkpoints/cnn/* results/checkpoints/diffusion/*; do
     [ -f "$d/model.json" ] && tar czf "$OUT/ckpt_$(basename "$(dirname "$d")")_$(basename "$d").tgz" "$d"
   done
-  tar czf "$OUT/data.tgz" data/predictors 2>/dev/null
+  for d in data/predictors/*/; do
+    [ -f "$d/manifest.json" ] && tar czf "$OUT/data_$(basename "$d").tgz" "$d"
+  done
   ls -la "$OUT"
 }
 trap pack EXIT
@@ -40,14 +47,31 @@ for step in "$@"; do
   IFS=: read -r what a b c <<< "$step"
   t0=$(date +%s)
   case $what in
-    data) timeout "$c" python3 -m experiments.gen_data domain="$a" n="$b" batch="${GEN_BATCH:-256}" shard=2048 \
-            out=data/predictors hydra.run.dir="results/device/gen_data/$a" \
-            2>&1 | tr '\r' '\n' | grep -E "^\{|Error|100%" | tail -3 ;;
+    data)
+      gb=${GEN_BATCH:-256} n=$b
+      if [ "$n" = auto ]; then
+        timeout "$c" python3 -m experiments.gen_data domain="$a" n=$((3 * gb)) val="$gb" test="$gb" \
+          batch="$gb" shard=2048 out="/tmp/probe" hydra.run.dir="results/device/gen_data/probe_$a" \
+          2>&1 | grep -E "^\{" > "/tmp/probe_$a.json"
+        n=$(python3 -c "import json, sys; r = json.load(open('/tmp/probe_$a.json'))
+rate = r['samples_per_s_after_first_call'] or r['samples_per_s']
+n = int(rate * 0.85 * (int(sys.argv[1]) - int(sys.argv[2])) / (1 + 2 / 16)) // 2048 * 2048
+print(min(max(n, int(sys.argv[4])), int(sys.argv[3])))" "$c" "$(( $(date +%s) - t0 ))" \
+          "${DATA_MAX:-65536}" "${DATA_MIN:-2048}") \
+          || { echo "the probe of $a failed: $(cat "/tmp/probe_$a.json")"; exit 1; }
+        echo "probe $a: $(cat "/tmp/probe_$a.json") -> n=$n"
+      fi
+      rest=$(( c - ($(date +%s) - t0) )); [ "$rest" -lt 1 ] && rest=1  # timeout 0: no limit
+      timeout "$rest" python3 -m experiments.gen_data domain="$a" n="$n" \
+        batch="$gb" shard=2048 out=data/predictors hydra.run.dir="results/device/gen_data/$a" \
+        2>&1 | tr '\r' '\n' | grep -E "^\{|Error|100%" | tail -3 | tee "/tmp/gen_$a.log"
+      grep -E "^\{" "/tmp/gen_$a.log" > "results/bench/gen_data_$a.json" || rm -f "results/bench/gen_data_$a.json" ;;
     cnn|diffusion)
       # shellcheck disable=SC2086
       python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" out=results/checkpoints results=results \
         test_limit=128 ${EXTRA_TRAIN:-} 2>&1 | tr '\r' '\n' | grep -E "^\{|resumed|wrote|Error|data " ;;
-    bench) python3 -m experiments.bench_predictors --domain pipes --repeats 3 2>&1 | grep -E "^\{|wrote|Error" ;;
+    bench) timeout "${BENCH_S:-300}" python3 -m experiments.bench_predictors --domain pipes --repeats 3 \
+             2>&1 | grep -E "^\{|wrote|Error" ;;
     *) echo "unknown step $step"; exit 2 ;;
   esac
   echo "step $step: $(( $(date +%s) - t0 )) s"

@@ -11,7 +11,8 @@ data=) <out>/<domain>/manifest.json (with the domain's full settings, which `tra
 and bit-packed compressed shards <split>-<start>.npz (3 bits per voxel: free, contact, target;
 ~0.25 kB a sample compressed, measured on 256 CPU samples of each domain). A shard that
 exists is skipped, so a run cut off resumes where it stopped; data of other settings in the
-same place is refused. Prints samples/s.
+same place is refused. Prints samples/s, overall and after the first jitted call (which
+compiles unless the persistent cache has it).
 """
 
 from __future__ import annotations
@@ -94,7 +95,7 @@ def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
     sizes = {"train": run["n"], "val": run["val"], "test": run["test"]}
     shards = {s: [] for s in data.SPLITS}
     stats = {"samples": 0, "seconds": 0.0, "contacts": 0, "target_voxels": 0, "touched": 0,
-             "touched_marked": 0}
+             "touched_marked": 0, "first_call_s": None, "steady_samples": 0, "steady_s": 0.0}
     bar = tqdm(total=sum(sizes.values()), desc=f"gen_data {run['domain']}", unit="sample")
     for split_id, split in enumerate(data.SPLITS):
         n = sizes[split]
@@ -117,6 +118,11 @@ def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
                 parts.append({k: v[:keep] for k, v in out.items()})
                 stats["samples"] += keep
                 stats["seconds"] += dt
+                if stats["first_call_s"] is None:  # compilation included: not in the rate
+                    stats["first_call_s"] = dt
+                else:
+                    stats["steady_samples"] += keep
+                    stats["steady_s"] += dt
                 stats["contacts"] += int(out["contact"][:keep].sum())
                 stats["target_voxels"] += int(out["target"][:keep].sum())
                 touched = out["target"][:keep].reshape(keep, -1).any(1)
@@ -135,8 +141,13 @@ def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
     (root / "manifest.json").write_text(json.dumps(manifest, indent=1))
     if stats["samples"]:
         rate = stats["samples"] / stats["seconds"]
+        steady = stats["steady_samples"] / stats["steady_s"] if stats["steady_s"] else None
         print(json.dumps({"domain": run["domain"], "samples": stats["samples"],
-                          "samples_per_s": round(rate, 2), "device": manifest["device"],
+                          "samples_per_s": round(rate, 2),
+                          "samples_per_s_after_first_call":
+                              None if steady is None else round(steady, 2),
+                          "first_call_s": round(stats["first_call_s"], 2),
+                          "batch": run["batch"], "device": manifest["device"],
                           "contact_voxels_per_sample": stats["contacts"] / stats["samples"],
                           "target_voxels_per_sample": stats["target_voxels"] / stats["samples"],
                           "samples_touching_an_object": stats["touched"],

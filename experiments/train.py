@@ -13,7 +13,8 @@ The domain's settings are the data's (its manifest records them; training says w
 Every epoch (one pass over the training split) it validates, keeps the best parameters, and
 writes an orbax checkpoint of the whole training state under <state>/<predictor>/<domain>/
 (resumed from the last one on the next call: a run cut off after `max_minutes`, or by the
-machine, continues there). Early stopping: `patience` epochs without a better validation
+machine, continues there). An epoch still running at `max_minutes` is cut there and validated
+(its `fraction` of the training split is in the history). Early stopping: `patience` epochs without a better validation
 score. Validation: the CNN's BCE (the score), IoU at 0.5 and Brier; the diffusion model's
 denoising loss at fixed noise (the score) and the sampler's BCE / IoU / Brier on the first
 `eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
@@ -251,6 +252,8 @@ class Trainer:
             bar = tqdm(range(n_batches), desc=f"{self.kind}/{run['domain']} epoch {epoch}",
                        unit="batch", leave=False)
             for i in bar:
+                if i > 0 and time.perf_counter() > deadline:  # a long epoch: cut it, validate
+                    break
                 idx = order[i * b:(i + 1) * b]
                 x, y = jnp.asarray(xt[idx]), jnp.asarray(yt[idx])
                 t = time.perf_counter()
@@ -268,6 +271,7 @@ class Trainer:
                 self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
             self.progress["bad_epochs"] = 0 if better else self.progress["bad_epochs"] + 1
             self.progress["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)),
+                                             "fraction": len(losses) / n_batches,
                                              **{f"val_{k}": v for k, v in val.items()}})
             self.progress["epoch"] = epoch + 1
             print(json.dumps(self.progress["history"][-1]), flush=True)

@@ -31,7 +31,10 @@ each measured on 100 such contacts:
 
 The paper's refinements restrict the candidate samples:
   admissible: the surface moves into the contact, ⟨n(x), ẋ(q, q̇)⟩ > 0 (n outward), needs q̇;
-  unexplored: the sample is not in a voxel known to be free, needs known_free and its grid;
+  unexplored: the contact is not in a voxel known to be free, needs known_free and its grid.
+    Tested `unexplored_probe_m` outward of the sample along its normal, on the obstacle's side:
+    the sample's own voxel, on the robot's surface, is often one the motion certified free a
+    moment before the contact (then a hard exclusion removes the answer), the obstacle's never;
   link_weights: (7,) per-link weights multiplying the likelihood (the learned link
     estimator's output; uniform by default; a zero weight excludes the link).
 No candidate left (e.g. q̇ = 0 with `admissible`) gives valid = False.
@@ -63,6 +66,12 @@ from blindjax.world.grid import VoxelGrid, check_grid
 
 N_LINKS = 7  # link 0 (the static base) .. 6
 ESTIMATES = ("elite", "cluster")
+# 1.5 voxels (world.VOXEL_SIZE) outward. Measured on the loop's first contacts (CHS plans on
+# the geometric backend, 12 scenes a domain, paper preset, 2026-12-23): the true sample's own
+# voxel was known free in 12 of 12 contacts of each domain, still in 12/12 at 1 cm outward, in
+# 2/12 pipes and 3/12 shelf at 2 cm, in 0/12 and 1/12 at 3 cm; the probe still finds ~3/4 of
+# all samples' probes known free at 2 cm (89-91 % at 0), so the refinement keeps its bite.
+UNEXPLORED_PROBE_M = 0.03
 
 NO_SIGNALS = ("contact=cpf needs a backend with joint signals (backend=mjx); the geometric "
               "backend records none")
@@ -83,6 +92,8 @@ class CPFConfig:
     particle seen, refined by its cluster) or "cluster" (the paper's: the centroid of the
     heaviest cluster of the last generation); module docstring. admissible, unexplored: the
     paper's refinements (module docstring); on by default, as in the paper.
+    unexplored_probe_m: how far outward of a sample (m, along its normal) `unexplored` looks
+    for known free space (0 = the sample's own voxel).
     link_estimator: the third refinement, used by `CPFLocalizer`: the learned link
     estimator's probabilities p_L reweight the particles by floor + (1 − floor) p_L
     (`contact.link_estimator`). link_estimator_checkpoint: its checkpoint directory ("" = the
@@ -103,6 +114,7 @@ class CPFConfig:
     estimate: str = "elite"
     admissible: bool = True
     unexplored: bool = True
+    unexplored_probe_m: float = UNEXPLORED_PROBE_M
     link_estimator: bool = True
     link_estimator_checkpoint: str = ""
     link_estimator_floor: float = 0.1
@@ -136,6 +148,7 @@ class CPFConfig:
         need(self.estimate in ESTIMATES, "estimate", f"one of {', '.join(ESTIMATES)}")
         need(isinstance(self.admissible, bool), "admissible", "a bool")
         need(isinstance(self.unexplored, bool), "unexplored", "a bool")
+        need(real(self.unexplored_probe_m, 0.0), "unexplored_probe_m", ">= 0 (m)")
         need(isinstance(self.link_estimator, bool), "link_estimator", "a bool")
         need(isinstance(self.link_estimator_checkpoint, str), "link_estimator_checkpoint",
              "a directory path ('' = the shipped checkpoint)")
@@ -176,16 +189,16 @@ def friction_cone_cost(robot: robot_lib.Robot, q, sample, normals, residual,
     return cost
 
 
-def refinement_masks(robot, q, qd, known_free, grid, normals, points):
+def refinement_masks(robot, q, qd, known_free, grid, normals, points, probe_m: float = 0.0):
     """(moving_in (P,), unexplored (P,)) bool: the samples that move into the contact,
-    ⟨n(x), ẋ(q, q̇)⟩ > 0 (all where qd is None), and those whose voxel is not known free (all
-    where known_free is None)."""
+    ⟨n(x), ẋ(q, q̇)⟩ > 0 (all where qd is None), and those for which the voxel probe_m outward
+    along the normal, x + probe_m n(x), is not known free (all where known_free is None)."""
     n = points.shape[0]
     moving_in = jnp.ones(n, bool) if qd is None else \
         dot_last(normals, surface_velocities(robot, q, qd)) > 0
     if known_free is None:
         return moving_in, jnp.ones(n, bool)
-    flat = grid.flat_index(grid.world_to_index(points))  # `grid.size` outside the grid
+    flat = grid.flat_index(grid.world_to_index(points + probe_m * normals))  # grid.size: outside
     free = jnp.concatenate([jnp.reshape(known_free, (-1,)).astype(bool), jnp.zeros(1, bool)])
     return moving_in, ~free[flat]
 
@@ -195,7 +208,7 @@ def candidate_samples(robot, q, qd, known_free, grid, link_weights, normals, poi
     """(P,) bool: the surface samples the refinements allow."""
     moving_in, unexplored = refinement_masks(robot, q, qd if config.admissible else None,
                                              known_free if config.unexplored else None, grid,
-                                             normals, points)
+                                             normals, points, config.unexplored_probe_m)
     return (link_weights[robot.surface_link] > 0) & moving_in & unexplored
 
 

@@ -19,8 +19,9 @@ overconfident in the wrong basin.
 The refinements are soft weights rather than exclusions, so that they compose (each only
 reweights what the others left): a(p) = 1 where the sample moves into the contact
 (⟨n, J q̇⟩ > 0), else admissible_weight; u(p) = 1 where the sample's voxel is not known free,
-else unexplored_weight (the voxel of a true contact on the robot's surface is often one the
-motion certified free a moment before: a hard exclusion then removes the answer);
+else unexplored_weight, read `unexplored_probe_m` outward along the normal as the filter does
+(`cpf.refinement_masks`: the voxel of a true contact on the robot's surface is often one the
+motion certified free a moment before, the obstacle's side of it never);
 prior(link) = floor + (1 − floor) p_link from the learned link estimator, or 1.
 """
 
@@ -39,6 +40,7 @@ from blindjax.contact import link_estimator
 from blindjax.contact.cpf import (
     N_LINKS,
     NO_SIGNALS,
+    UNEXPLORED_PROBE_M,
     friction_cone_cost,
     motion_direction,
     refinement_masks,
@@ -72,6 +74,7 @@ class PosteriorConfig:
     admissible_weight: float = 0.05
     unexplored: bool = True
     unexplored_weight: float = 0.2
+    unexplored_probe_m: float = UNEXPLORED_PROBE_M
     link_estimator: bool = False
     link_estimator_checkpoint: str = ""
     link_estimator_floor: float = 0.1
@@ -90,6 +93,8 @@ class PosteriorConfig:
              "residual_samples", "an int >= 1")
         need(math.isfinite(self.radius_m) and self.radius_m >= 0, "radius_m", ">= 0 (m)")
         need(isinstance(self.top_k, int) and self.top_k >= 1, "top_k", "an int >= 1")
+        need(math.isfinite(self.unexplored_probe_m) and self.unexplored_probe_m >= 0,
+             "unexplored_probe_m", ">= 0 (m)")
         for name in ("admissible_weight", "unexplored_weight"):
             need(0.0 <= getattr(self, name) <= 1.0, name, "in [0, 1]")
         need(0.0 < self.link_estimator_floor <= 1.0, "link_estimator_floor", "in (0, 1]")
@@ -103,7 +108,8 @@ def log_posterior(robot, q, qd, residual, known_free, grid, link_weights,
     n = points.shape[0]
     cost = friction_cone_cost(robot, q, jnp.arange(n), normals, residual, config)
     log_w = -0.5 * cost + jnp.log(link_weights[robot.surface_link])
-    moving_in, unexplored = refinement_masks(robot, q, qd, known_free, grid, normals, points)
+    moving_in, unexplored = refinement_masks(robot, q, qd, known_free, grid, normals, points,
+                                             config.unexplored_probe_m)
     if config.admissible:
         log_w += jnp.where(moving_in, 0.0, jnp.log(config.admissible_weight))
     if config.unexplored:

@@ -194,10 +194,46 @@ def refined():
 def test_unexplored_never_returns_a_point_in_a_known_free_voxel(refined):
     _, _, _, _, known_free, point, est = refined
     assert np.all(np.asarray(est.valid))
-    flat = np.asarray(GRID.flat_index(GRID.world_to_index(est.point)))
+    probe = np.asarray(est.point) + REFINED.unexplored_probe_m * np.asarray(est.normal)
+    flat = np.asarray(GRID.flat_index(GRID.world_to_index(probe)))
     inside = flat < GRID.size
     assert not np.any(known_free.reshape(len(flat), -1)[inside, flat[inside]])
     assert np.all(np.linalg.norm(np.asarray(est.point) - point, axis=-1) > 0.05)
+
+
+FINE = VoxelGrid.create((-1.5, -1.5, -0.5), (150, 150, 110), 0.02)  # the scenes' voxel size
+
+
+@pytest.fixture(scope="module")
+def certified_surface():
+    """Wrist contacts whose own voxel the motion certified free a moment before, as in the
+    loop: known free is the robot's side of the true surface (the half-space behind its
+    normal, 15 cm about it) and the true sample's voxel; the obstacle's side is unknown."""
+    n = 8
+    q, residual, sample, point = contacts(11, [4, 5, 6], n)
+    normal = np.asarray(jax.vmap(R.surface_points, in_axes=(None, 0))(ROBOT, q)[1])[
+        np.arange(n), sample]
+    c = np.asarray(FINE.centers())
+    d = c[None] - point[:, None, None, None]
+    known_free = (np.einsum("bxyzk,bk->bxyz", d, normal) < 0) & (np.linalg.norm(d, axis=-1) < 0.15)
+    own = np.asarray(FINE.world_to_index(point))
+    known_free[np.arange(n), own[:, 0], own[:, 1], own[:, 2]] = True
+    return q, residual, point, known_free
+
+
+@pytest.mark.parametrize("probe_m, within_2cm", [(0.0, 0), (CPFConfig().unexplored_probe_m, 7)])
+def test_unexplored_reads_the_obstacle_side_of_the_surface(certified_surface, probe_m, within_2cm):
+    """The literal-voxel rule removes every true contact here; probing outward keeps them."""
+    q, residual, point, known_free = certified_surface
+    config = CPFConfig(admissible=False, link_estimator=False, unexplored_probe_m=probe_m)
+    f = jax.jit(jax.vmap(lambda q, r, k, kf: particle_filter(ROBOT, q, r, k, config,
+                                                             known_free=kf, grid=FINE)))
+    est = f(q, residual, jax.random.split(jax.random.key(4), len(q)), known_free)
+    err = np.linalg.norm(np.asarray(est.point) - point, axis=-1)
+    if within_2cm:
+        assert np.sum(err < 0.02) >= within_2cm
+    else:
+        assert np.all(err > 0.0)  # never the true sample
 
 
 def test_admissible_never_returns_a_point_whose_surface_moves_away(refined):

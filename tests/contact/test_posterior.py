@@ -76,7 +76,13 @@ def test_the_refinements_are_soft_weights_that_compose(realistic):
     base = jax.jit(lambda: log_posterior(ROBOT, q, qd, r, known, GRID, UNIFORM, PLAIN)[0])()
     both = PosteriorConfig(link_estimator=False)
     soft = jax.jit(lambda: log_posterior(ROBOT, q, qd, r, known, GRID, UNIFORM, both)[0])()
-    in_free = known[tuple(idx.T)]
+    normals = np.asarray(R.surface_points(ROBOT, q)[1])
+    probe = points + both.unexplored_probe_m * normals  # unexplored reads the obstacle's side
+    pidx = np.floor((probe - np.asarray(GRID.origin)) / GRID.voxel_size).astype(int)
+    inside = np.all((pidx >= 0) & (pidx < np.array(GRID.shape)), axis=-1)
+    in_free = np.zeros(len(points), bool)
+    in_free[inside] = known[tuple(pidx[inside].T)]
+    assert in_free.any() and not in_free.all()
     speed_in = np.einsum("pc,pc->p", np.asarray(R.surface_points(ROBOT, q)[1]),
                          np.einsum("pij,j->pi", np.asarray(jax.vmap(
                              R.point_jacobian, in_axes=(None, None, 0, 0))(

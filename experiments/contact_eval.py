@@ -38,9 +38,10 @@ Sources of contacts, and what each estimator is given:
            of sampled scenes, the executions that stopped at a true contact; known free: the
            execution's `free`.
 
-Measured on a shared 2-core CPU (2026-12-18): the loop source at 12 scenes per domain, batch 6,
-100 particles, both domains: 50 min (planning ~12 min per domain, most of it compilation; then
-the 12 variants); `source=uniform contacts=200 particles=100` 13 min.
+Measured on a shared 2-core CPU (2026-12-23, compilation cache warm): the loop source at 36
+scenes per domain, batch 6, 100 particles: 235 s pipes, 311 s shelf (the 12 variants
+included); `source=uniform contacts=200 particles=100` 212 s. A cold first run compiles for
+minutes more (2026-12-18: 50 min for 12 scenes per domain).
 """
 
 from __future__ import annotations

@@ -14,9 +14,10 @@ Every epoch (one pass over the training split) it validates, keeps the best para
 writes an orbax checkpoint of the whole training state under <state>/<predictor>/<domain>/
 (resumed from the last one on the next call: a run cut off after `max_minutes`, or by the
 machine, continues there). An epoch still running at `max_minutes` is cut there and validated
-(its `fraction` of the training split is in the history). Early stopping: `patience` epochs without a better validation
-score. Validation: the CNN's BCE (the score), IoU at 0.5 and Brier; the diffusion model's
-denoising loss at fixed noise (the score) and the sampler's BCE / IoU / Brier on the first
+(its `fraction` of the training split is in the history). Early stopping: `patience` epochs
+without a better validation score. Validation: the CNN's BCE (the score), IoU at 0.5 and
+Brier; the diffusion model's denoising loss at fixed noise (the score) and the sampler's BCE /
+IoU / Brier on the first
 `eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
 the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
 test metrics beside the two baselines to <results>/predictors/<predictor>_<domain>.json, and a

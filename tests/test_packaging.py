@@ -120,7 +120,8 @@ def test_the_wheel_ships_conf_and_checkpoints_only(wheel):
     assert {f"blindjax/_data/checkpoints/{n}" for n in ckpts} <= names
     data = {n for n in names if n.startswith("blindjax/_data/")}
     assert len(data) == len(conf) + len(ckpts)  # no tables, figures or bench JSON
-    assert wheel.stat().st_size < 5e6
+    # the four predictor checkpoints are ~4 MB each (orbax, float32, the default widths)
+    assert wheel.stat().st_size < 20e6
 
 
 @pytest.mark.slow

@@ -35,13 +35,15 @@ class DiffusionPredictorConfig:
     n_samples: samples averaged per estimate (paper: 50). steps: DPM-Solver++(2M) steps
     (10–20 are enough guided, FACTS.md). guidance: classifier-free guidance weight w (> 1).
     chunk: scenes sampled together (2 × n_samples × chunk grids per guided network call;
-    the largest divisor of the batch up to it is used). Estimates do not depend on it."""
+    the largest divisor of the batch up to it is used). Estimates do not depend on it.
+    None: 4 on an accelerator, 1 on the CPU (at the shipped widths 4 × 100 grids a call
+    exceed a 24 GB machine and XLA aborts the process)."""
 
     checkpoint: str | None = None
     n_samples: int = 50
     steps: int = 10
     guidance: float = 2.0
-    chunk: int = 4
+    chunk: int | None = None
 
     def __post_init__(self):
         if self.n_samples < 1:
@@ -50,7 +52,7 @@ class DiffusionPredictorConfig:
             raise config_error("steps", self.steps, ">= 1")
         if not self.guidance >= 1:
             raise config_error("guidance", self.guidance, ">= 1 (the paper uses w > 1)")
-        if self.chunk < 1:
+        if self.chunk is not None and self.chunk < 1:
             raise config_error("chunk", self.chunk, ">= 1")
 
 
@@ -114,8 +116,11 @@ class DiffusionPredictor:
             return sample_estimate(model, x, keys, n_samples=c.n_samples, steps=c.steps,
                                    guidance=c.guidance, chunk=chunk_of(x.shape[0]))
 
+        self.chunk = c.chunk if c.chunk is not None else (
+            1 if jax.default_backend() == "cpu" else 4)
+
         def chunk_of(b: int) -> int:
-            return max(d for d in range(1, min(c.chunk, b) + 1) if b % d == 0)
+            return max(d for d in range(1, min(self.chunk, b) + 1) if b % d == 0)
 
         self._state, self._predict = state, predict
 

@@ -29,7 +29,7 @@ hydra:
     params:
       domain: pipes,shelf
       planner: chs,cmax,wunknown
-      # The paper's predictor rows need GPU-trained checkpoints (the shipped ones are CPU
-      # placeholders, results/predictors/README.md): add cnn,diffusion after
-      # experiments/device_train.sh has replaced them.
+      # The predictor rows (GPU-trained checkpoints, results/predictors/README.md):
+      # predictor=none,cnn,diffusion. The diffusion model wants a GPU (CPU: minutes a scene
+      # per iteration at n_samples=50, and predictor.chunk=1 to fit 24 GB).
       predictor: none

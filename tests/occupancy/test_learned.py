@@ -1,6 +1,7 @@
 """`predictor=cnn|diffusion` from checkpoints: round trip, the loop's protocol, the known-region
 guarantee, and clear errors for missing, corrupt or mismatched checkpoints."""
 
+import dataclasses
 import json
 
 import jax
@@ -73,6 +74,11 @@ def test_diffusion_predictor_is_keyed_and_keeps_known_voxels(tmp_path):
     np.testing.assert_array_equal(a[xn == 0.0], 0.0)
     np.testing.assert_array_equal(a[xn == 1.0], 1.0)
     assert 0.0 <= a.min() and a.max() <= 1.0
+    # the CPU samples one scene at a time unless told otherwise (four abort a 24 GB machine)
+    assert jax.default_backend() != "cpu" or pred.chunk == 1
+    wide = PREDICTORS.make("diffusion", "shelf", config=dataclasses.replace(cfg, chunk=2))
+    assert wide.chunk == 2
+    np.testing.assert_allclose(np.asarray(wide(x, keys)), a, atol=1e-5)
 
 
 def test_missing_checkpoint_names_the_file(tmp_path):
@@ -130,6 +136,8 @@ def test_diffusion_settings_are_validated():
         occupancy.DiffusionPredictorConfig(guidance=0.5)
     with pytest.raises(ConfigError, match="n_samples"):
         occupancy.DiffusionPredictorConfig(n_samples=0)
+    with pytest.raises(ConfigError, match="chunk"):
+        occupancy.DiffusionPredictorConfig(chunk=0)
 
 
 def test_default_checkpoint_is_the_shipped_one_of_the_domain():

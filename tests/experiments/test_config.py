@@ -45,9 +45,11 @@ def error_text(exc: BaseException) -> str:
 
 def test_defaults_are_the_library_dataclasses_defaults():
     spec = C.to_spec(compose_conf(), output_dir="out")  # the quickstart preset is the default
+    # ... which sets n_scenes, batch_size and the deterministic plan budget, nothing else
+    quick = LoopConfig(search=SearchSettings(max_expansions=40000, capacity=2 ** 19))
     assert spec == C.RunSpec(
         seed=0, n_scenes=2, batch_size=2, devices=None, output_dir="out", domain="pipes",
-        domain_config=PipesConfig(), loop=LoopConfig(), planner=C.StageSpec("chs", CHSConfig()),
+        domain_config=PipesConfig(), loop=quick, planner=C.StageSpec("chs", CHSConfig()),
         backend=C.StageSpec("geometric", GeometricConfig()),
         contact=C.StageSpec("oracle", OracleConfig()),
         predictor=C.StageSpec("none", NoPredictorConfig()))

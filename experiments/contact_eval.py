@@ -12,7 +12,9 @@ Every estimator variant (the particle filter, `contact=cpf`, and the exhaustive 
 `contact=posterior`; each with no refinement, each refinement alone, and all three) runs on the
 same contacts. Reported per variant, overall and per true link: the fraction within 4 cm (the
 paper's measure: 73 % on the real UR10e) and 2 cm, the median error and the fraction on the
-true link. The residual noise model is stated in the record: the posterior's Σ is fitted on
+true link. Beside them, for the posterior, its ceilings (`experiments.contact_bounds`: told
+the true link, with a perfect decision among its candidates; diagnostics that read the truth
+on purpose, in the record's `bounds`). The residual noise model is stated in the record: the posterior's Σ is fitted on
 the observer's free-motion residual (`contact.posterior.FITTED_RESIDUAL_STD`), the filter's is
 the sensor noise it assumes (`CPFConfig.residual_std`). Writes
 <out>/<source>[_<domain>]_<device>.json and a figure beside it (out: the job's run directory
@@ -74,6 +76,7 @@ from blindjax.world import scenes as scene_lib
 from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
 from experiments.config import CONFIG_DIR, SettingError, domain_config_of
+from experiments.contact_bounds import bound_errors, summarize_bounds
 
 OUT = Path("results/contact")
 SOURCES = ("loop", "uniform", "mjx")
@@ -431,6 +434,9 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
         results = {d: evaluate(robot, by_domain[d], built, seed) for d in domains
                    if by_domain[d]}
     tables = {k: summarize(r) for k, r in results.items()}
+    if "posterior" in estimators:  # ceilings that read the truth on purpose (contact_bounds)
+        extra["bounds"] = {k: summarize_bounds(bound_errors(robot, g)) for k, g in
+                           ({"all": groups} if by_domain is None else by_domain).items() if g}
     n = {k: tables[k]["variants"][next(iter(built))]["n"] for k in tables}
     if source == "mjx":
         delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
@@ -472,6 +478,9 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
             print(f"{name:<30}{100 * row['within_4cm']:>7.1f}%{100 * row['within_2cm']:>7.1f}%"
                   f"{100 * row['median_error_m']:>8.1f}cm{100 * row['on_true_link']:>7.1f}%")
         print(f"refinements add (points within 4 cm): {t['gain_points']}")
+        for name, b in extra.get("bounds", {}).get(k, {}).items():
+            links = " ".join(f"{j}:{100 * v:.0f}%" for j, v in b["per_link"].items())
+            print(f"bound {name:<24}{100 * b['within_4cm']:>7.1f}%  per link {links}")
     print(f"-> {out / stem}.json")
     return record
 

@@ -22,6 +22,7 @@ from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
 from experiments.app import compose
 from experiments.config import CONTACT_EVAL_KEYS
+from experiments.contact_bounds import BOUNDS, bound_errors, summarize_bounds
 
 ROBOT = R.ur10e()
 
@@ -163,3 +164,35 @@ def test_a_tiny_mjx_run_writes_its_record_and_figure(tmp_path):
                     variants=("none", "all"), domains=("pipes",))
     _check_record(tmp_path, record, "mjx", ["pipes"])
     jax.clear_caches()
+
+
+def test_the_bounds_hold_the_posterior_and_order_as_ceilings(uniform):
+    grid, ex = uniform
+    found = bound_errors(ROBOT, [(grid, ex)])
+    # "decided" is the posterior estimator itself, computed here along another path
+    point, _ = _estimates(PosteriorLocalizer(grid, ROBOT, PosteriorConfig()), ex, grid)
+    err = np.linalg.norm(point - np.asarray(ex.truth.contact_point), axis=-1)
+    np.testing.assert_allclose(found["decided"], err, atol=1e-6)
+    # a perfect decision among the candidates is never worse than the rule's
+    assert np.all(found["best of top_k"] <= found["decided"] + 1e-9)
+    assert np.all(found["true link, best of top_k"] <= found["true link"] + 1e-9)
+    # and it reads the truth: a false truth moves it (the estimator above does not move)
+    moved = bound_errors(ROBOT, [(grid, _altered_truth(ex))])
+    assert not np.allclose(moved["true link"], found["true link"])
+    table = summarize_bounds(found)
+    assert set(table) == set(BOUNDS)
+    assert 0.0 <= table["decided"]["within_4cm"] <= table["best of top_k"]["within_4cm"]
+
+
+def test_bounds_with_the_true_link_decide_on_that_link(uniform):
+    """Told the true link, the decided sample lies on it: the distance to the truth is at least
+    the distance from the truth to that link's nearest surface sample, checked by brute force."""
+    grid, ex = uniform
+    found = bound_errors(ROBOT, [(grid, ex)])
+    link = np.asarray(ex.truth.contact_link)
+    for i in range(len(link)):
+        points, _ = R.surface_points(ROBOT, ex.signals.q[i, -1])
+        on = np.asarray(ROBOT.surface_link) == link[i]
+        d = np.linalg.norm(np.asarray(points) - np.asarray(ex.truth.contact_point[i]), axis=-1)
+        assert found["true link, best of top_k"][i] >= d[on].min() - 1e-6
+        assert np.abs(d[on] - found["true link"][i]).min() < 1e-5  # a sample of that link

@@ -1,0 +1,72 @@
+"""Ceilings of the posterior estimator on a set of contacts: diagnostics that read the truth on
+purpose (never an estimator, never in a localizer's input), so that a missed accuracy goal can
+be told apart into what the residual cannot say and what the decision rule gets wrong.
+
+For each contact, with the posterior's likelihood and masks (`contact.posterior.log_posterior`):
+  decided               the posterior's own decision (`decide`): its error as estimated;
+  true link             the same, told the true link (one-hot link weights);
+  best of top_k         the candidate nearest the truth among the top_k the decision chooses
+                        from (a perfect decision rule);
+  true link, best of top_k   both: what this likelihood can give at most.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from blindjax.contact.cpf import N_LINKS, motion_direction
+from blindjax.contact.posterior import PosteriorConfig, decide, log_posterior
+
+BOUNDS = ("decided", "true link", "best of top_k", "true link, best of top_k")
+
+
+def _errors_fn(robot, grid, config: PosteriorConfig):
+    def with_weights(q, qd, residual, known, truth, weights):
+        log_w, points, _ = log_posterior(robot, q, qd, residual, known, grid, weights, config)
+        dist = jnp.linalg.norm(points - truth, axis=-1)
+        best = decide(log_w, points, config.radius_m, config.top_k)
+        _, cand = jax.lax.top_k(log_w, min(config.top_k, log_w.shape[0]))
+        ok = jnp.isfinite(log_w)
+        return (jnp.where(ok[best], dist[best], jnp.inf),
+                jnp.min(jnp.where(ok[cand], dist[cand], jnp.inf)))
+
+    def one(q, qd, residual, known, truth, link):
+        residual = jnp.mean(residual[-config.residual_samples:], axis=0)
+        decided, best = with_weights(q, qd, residual, known, truth, jnp.ones(N_LINKS))
+        told, told_best = with_weights(q, qd, residual, known, truth,
+                                       jax.nn.one_hot(link, N_LINKS))
+        return jnp.stack([decided, told, best, told_best])
+
+    return jax.jit(jax.vmap(one))
+
+
+def bound_errors(robot, groups, config: PosteriorConfig | None = None) -> dict:
+    """groups: [(grid, Execution)] -> {bound name: errors (N,) in m, "link": true links (N,)}.
+    Known free is what `evaluate` gives the localizers: the execution's own `free`. config:
+    the posterior's settings (default: `contact=posterior`'s)."""
+    config = config or PosteriorConfig()
+    fns, rows, links = {}, [], []
+    for grid, ex in groups:
+        if id(grid) not in fns:
+            fns[id(grid)] = _errors_fn(robot, grid, config)
+        s = ex.signals
+        e = np.asarray(fns[id(grid)](s.q[:, -1], motion_direction(ex), s.residual,
+                                     jnp.asarray(ex.free, bool), ex.truth.contact_point,
+                                     ex.truth.contact_link))
+        rows.append(np.where(np.asarray(ex.contact)[:, None], e, np.inf))
+        links.append(np.asarray(ex.truth.contact_link))
+    errors = np.concatenate(rows)
+    return {**{name: errors[:, i] for i, name in enumerate(BOUNDS)},
+            "link": np.concatenate(links)}
+
+
+def summarize_bounds(found: dict) -> dict:
+    """{bound: {within_4cm, within_2cm, per_link {k: within_4cm}}}."""
+    link = found["link"]
+    return {name: dict(within_4cm=float(np.mean(found[name] < 0.04)),
+                       within_2cm=float(np.mean(found[name] < 0.02)),
+                       per_link={str(k): float(np.mean(found[name][link == k] < 0.04))
+                                 for k in range(1, 7) if np.any(link == k)})
+            for name in BOUNDS}

@@ -7,7 +7,11 @@
 #                             shards already there are kept, so the next call resumes.
 #                             N=auto: a 3-batch probe measures samples/s (after its compiling
 #                             first call) and N is what fits 85 % of the SECONDS left (whole
-#                             shards of 2048, at least DATA_MIN (2048), at most DATA_MAX (65536))
+#                             shards of 2048, at least DATA_MIN (2048), at most DATA_MAX (65536)).
+#                             The probe has its own limit, PROBE_S (default 300): a cold first
+#                             call compiles for ~94 s on an H100 (pipes, batch 128) and more at
+#                             256, which cut the 2026-12-23 probe at 100 s; SECONDS then count
+#                             from the probe's end. N fixed: no probe.
 #   cnn:DOMAIN:MINUTES        experiments.train predictor=cnn, stopping after MINUTES of
 #   diffusion:DOMAIN:MINUTES  training (resumes from results/device/train, then writes the
 #                             shipped checkpoint, metrics JSON and figure)
@@ -50,16 +54,18 @@ for step in "$@"; do
     data)
       gb=${GEN_BATCH:-256} n=$b
       if [ "$n" = auto ]; then
-        timeout "$c" python3 -m experiments.gen_data domain="$a" n=$((3 * gb)) val="$gb" test="$gb" \
-          batch="$gb" shard=2048 out="/tmp/probe" hydra.run.dir="results/device/gen_data/probe_$a" \
+        rm -rf "/tmp/probe_data_$a"  # a probe resumed from old shards would time nothing
+        timeout "${PROBE_S:-300}" python3 -m experiments.gen_data domain="$a" n=$((3 * gb)) val="$gb" test="$gb" \
+          batch="$gb" shard=2048 out="/tmp/probe_data_$a" hydra.run.dir="results/device/gen_data/probe_$a" \
           2>&1 | grep -E "^\{" > "/tmp/probe_$a.json"
         n=$(python3 -c "import json, sys; r = json.load(open('/tmp/probe_$a.json'))
 rate = r['samples_per_s_after_first_call'] or r['samples_per_s']
-n = int(rate * 0.85 * (int(sys.argv[1]) - int(sys.argv[2])) / (1 + 2 / 16)) // 2048 * 2048
-print(min(max(n, int(sys.argv[4])), int(sys.argv[3])))" "$c" "$(( $(date +%s) - t0 ))" \
+n = int(rate * 0.85 * max(int(sys.argv[1]) - int(sys.argv[2]), 0) / (1 + 2 / 16)) // 2048 * 2048
+print(min(max(n, int(sys.argv[4])), int(sys.argv[3])))" "$c" 0 \
           "${DATA_MAX:-65536}" "${DATA_MIN:-2048}") \
-          || { echo "the probe of $a failed: $(cat "/tmp/probe_$a.json")"; exit 1; }
+          || { echo "the probe of $a failed within PROBE_S=${PROBE_S:-300} s: $(cat "/tmp/probe_$a.json")"; exit 1; }
         echo "probe $a: $(cat "/tmp/probe_$a.json") -> n=$n"
+        t0=$(date +%s)  # SECONDS are the generation's own (its compile is cached by the probe)
       fi
       rest=$(( c - ($(date +%s) - t0) )); [ "$rest" -lt 1 ] && rest=1  # timeout 0: no limit
       timeout "$rest" python3 -m experiments.gen_data domain="$a" n="$n" \

@@ -23,9 +23,7 @@ BOUNDS = ("decided", "true link", "best of top_k", "true link, best of top_k")
 
 
 def _errors_fn(robot, grid, config: PosteriorConfig):
-    def with_weights(q, qd, residual, known, truth, weights):
-        log_w, points, _ = log_posterior(robot, q, qd, residual, known, grid, weights, config)
-        dist = jnp.linalg.norm(points - truth, axis=-1)
+    def errors(log_w, points, dist):
         best = decide(log_w, points, config.radius_m, config.top_k)
         _, cand = jax.lax.top_k(log_w, min(config.top_k, log_w.shape[0]))
         ok = jnp.isfinite(log_w)
@@ -34,9 +32,13 @@ def _errors_fn(robot, grid, config: PosteriorConfig):
 
     def one(q, qd, residual, known, truth, link):
         residual = jnp.mean(residual[-config.residual_samples:], axis=0)
-        decided, best = with_weights(q, qd, residual, known, truth, jnp.ones(N_LINKS))
-        told, told_best = with_weights(q, qd, residual, known, truth,
-                                       jax.nn.one_hot(link, N_LINKS))
+        # uniform link weights add log 1 = 0, so telling the true link only adds its mask
+        log_w, points, _ = log_posterior(robot, q, qd, residual, known, grid,
+                                         jnp.ones(N_LINKS), config)
+        dist = jnp.linalg.norm(points - truth, axis=-1)
+        decided, best = errors(log_w, points, dist)
+        on_link = jax.nn.one_hot(link, N_LINKS)[robot.surface_link]
+        told, told_best = errors(log_w + jnp.log(on_link), points, dist)
         return jnp.stack([decided, told, best, told_best])
 
     return jax.jit(jax.vmap(one))

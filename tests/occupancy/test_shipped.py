@@ -27,6 +27,10 @@ def _split(domain):
     return x[:N_TEST], y[:N_TEST], frequency
 
 
+def manifest_train_size(domain):
+    return json.loads((RESULTS / f"cnn_{domain}.json").read_text())["n_train"]
+
+
 @pytest.mark.parametrize("domain", ["pipes", "shelf"])
 def test_the_test_split_holds_no_training_scene(domain):
     root = RESULTS / "test_split" / domain
@@ -36,10 +40,6 @@ def test_the_test_split_holds_no_training_scene(domain):
     np.testing.assert_array_equal(seeds, data_lib.scene_seed(manifest["seed"], 2, index))
     train = data_lib.scene_seed(manifest["seed"], 0, np.arange(manifest_train_size(domain)))
     assert not np.intersect1d(seeds, train).size
-
-
-def manifest_train_size(domain):
-    return json.loads((RESULTS / f"cnn_{domain}.json").read_text())["n_train"]
 
 
 @pytest.mark.slow

@@ -50,14 +50,14 @@ class ShelfConfig(CorridorConfig):
       the checks are taken, so tighter settings may need more to fill the counts.
     """
 
-    clearance: float = 0.01
+    clearance: float = 0.0
     direct_probability: float = 0.0
-    min_partitions: int = 1
+    min_partitions: int = 2
     max_partitions: int = 4
-    min_objects: int = 6
+    min_objects: int = 9
     max_objects: int = 12
-    max_blockers: int = 6
-    blocker_points: int = 8
+    max_blockers: int = 12
+    blocker_points: int = 16
     partition_gap: float = 0.005
     object_gap: float = 0.002
     partition_candidates: int = 48
@@ -260,13 +260,13 @@ def _far_points(direct_spheres, witness_spheres, n):
 _walls, _wall_labels = common.cabinet_walls(CAB, face_frame=False, counter=False)
 
 # Named settings, each spelled out so that it stays put when the defaults change. "paper": the
-# defaults, calibrated against the paper's CHS row (experiments/calibrate.py setting t2, chosen
-# on 24 CPU scenes: results/tables/calibration_cpu). "v1": the distribution before the settings
-# existed (commit 29a414e).
+# defaults, calibrated against the paper's CHS row (experiments/calibrate.py setting t4, chosen
+# on 24 CPU scenes: results/tables/calibration_cpu; t2 until 2026-12-23). "v1": the
+# distribution before the settings existed (commit 29a414e).
 PRESETS = {
-    "paper": ShelfConfig(clearance=0.01, clearance_from_link=3, direct_probability=0.0,
-                         entry_offset=0.12, min_partitions=1, max_partitions=4, min_objects=6,
-                         max_objects=12, max_blockers=6, blocker_points=8, partition_gap=0.005,
+    "paper": ShelfConfig(clearance=0.0, clearance_from_link=3, direct_probability=0.0,
+                         entry_offset=0.12, min_partitions=2, max_partitions=4, min_objects=9,
+                         max_objects=12, max_blockers=12, blocker_points=16, partition_gap=0.005,
                          object_gap=0.002, partition_candidates=48, object_candidates=96),
     "v1": ShelfConfig(clearance=0.04, clearance_from_link=3, direct_probability=0.25,
                       entry_offset=0.12, min_partitions=1, max_partitions=4, min_objects=6,

@@ -12,11 +12,13 @@ For each contact, with the posterior's likelihood and masks (`contact.posterior.
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from blindjax.contact.cpf import N_LINKS, motion_direction
+from blindjax.contact.cpf import N_LINKS, motion_direction, refinement_masks
 from blindjax.contact.posterior import PosteriorConfig, decide, log_posterior
 
 BOUNDS = ("decided", "true link", "best of top_k", "true link, best of top_k")
@@ -72,3 +74,47 @@ def summarize_bounds(found: dict) -> dict:
                        per_link={str(k): float(np.mean(found[name][link == k] < 0.04))
                                  for k in range(1, 7) if np.any(link == k)})
             for name in BOUNDS}
+
+
+REACH = ("misses", "misses a refinement disfavours", "truths a refinement disfavours")
+
+
+def _reach_fn(robot, grid, config: PosteriorConfig):
+    bare = dataclasses.replace(config, admissible=False, unexplored=False)
+
+    def one(q, qd, residual, known, truth):
+        residual = jnp.mean(residual[-config.residual_samples:], axis=0)
+        log_w, points, normals = log_posterior(robot, q, qd, residual, known, grid,
+                                               jnp.ones(N_LINKS), bare)
+        moving_in, unexplored = refinement_masks(robot, q, qd, known, grid, normals, points,
+                                                 config.unexplored_probe_m)
+        flagged = ~moving_in | ~unexplored
+        best = decide(log_w, points, config.radius_m, config.top_k)
+        dist = jnp.linalg.norm(points - truth, axis=-1)
+        nearest = jnp.argmin(dist)
+        return jnp.stack([dist[best] >= 0.04, (dist[best] >= 0.04) & flagged[best],
+                          flagged[nearest]])
+
+    return jax.jit(jax.vmap(one))
+
+
+def refinement_reach(robot, groups, config: PosteriorConfig | None = None) -> dict:
+    """What the refinements have to act on, read from the truth on purpose. Of the posterior
+    without refinements: the contacts it misses (4 cm); those misses whose decided sample a
+    refinement disfavours (moving away from the contact, or its probe voxel known free), the
+    wrong decisions a refinement can veto directly (elsewhere it can only shift the decision
+    through the mass of the decided sample's neighbours); and the contacts whose true point's
+    nearest sample a refinement disfavours (what the refinements can cost).
+    groups as `bound_errors`'s -> {REACH name: fraction of all contacts, "n": contacts}."""
+    config = config or PosteriorConfig()
+    fns, rows = {}, []
+    for grid, ex in groups:
+        if id(grid) not in fns:
+            fns[id(grid)] = _reach_fn(robot, grid, config)
+        s = ex.signals
+        r = np.asarray(fns[id(grid)](s.q[:, -1], motion_direction(ex), s.residual,
+                                     jnp.asarray(ex.free, bool), ex.truth.contact_point))
+        rows.append(r[np.asarray(ex.contact)])
+    flags = np.concatenate(rows).astype(bool)
+    return {**{name: float(flags[:, i].mean()) for i, name in enumerate(REACH)},
+            "n": int(len(flags))}

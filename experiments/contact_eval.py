@@ -76,7 +76,7 @@ from blindjax.world import scenes as scene_lib
 from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
 from experiments.config import CONFIG_DIR, SettingError, domain_config_of
-from experiments.contact_bounds import bound_errors, summarize_bounds
+from experiments.contact_bounds import bound_errors, refinement_reach, summarize_bounds
 
 OUT = Path("results/contact")
 SOURCES = ("loop", "uniform", "mjx")
@@ -435,8 +435,11 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
                    if by_domain[d]}
     tables = {k: summarize(r) for k, r in results.items()}
     if "posterior" in estimators:  # ceilings that read the truth on purpose (contact_bounds)
-        extra["bounds"] = {k: summarize_bounds(bound_errors(robot, g)) for k, g in
-                           ({"all": groups} if by_domain is None else by_domain).items() if g}
+        grouped = {"all": groups} if by_domain is None else by_domain
+        extra["bounds"] = {k: summarize_bounds(bound_errors(robot, g))
+                           for k, g in grouped.items() if g}
+        extra["refinement_reach"] = {k: refinement_reach(robot, g)
+                                     for k, g in grouped.items() if g}
     n = {k: tables[k]["variants"][next(iter(built))]["n"] for k in tables}
     if source == "mjx":
         delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))

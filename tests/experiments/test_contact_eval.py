@@ -22,7 +22,8 @@ from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
 from experiments.app import compose
 from experiments.config import CONTACT_EVAL_KEYS
-from experiments.contact_bounds import BOUNDS, bound_errors, summarize_bounds
+from experiments.contact_bounds import (BOUNDS, REACH, bound_errors, refinement_reach,
+                                        summarize_bounds)
 
 ROBOT = R.ur10e()
 
@@ -196,3 +197,17 @@ def test_bounds_with_the_true_link_decide_on_that_link(uniform):
         d = np.linalg.norm(np.asarray(points) - np.asarray(ex.truth.contact_point[i]), axis=-1)
         assert found["true link, best of top_k"][i] >= d[on].min() - 1e-6
         assert np.abs(d[on] - found["true link"][i]).min() < 1e-5  # a sample of that link
+
+
+def test_refinement_reach_counts_the_bare_posteriors_misses_and_reads_the_truth(uniform):
+    grid, ex = uniform
+    reach = refinement_reach(ROBOT, [(grid, ex)])
+    assert set(reach) == set(REACH) | {"n"} and reach["n"] == int(np.sum(ex.contact))
+    # the misses are those of the posterior without refinements, run as the estimator
+    bare = PosteriorConfig(admissible=False, unexplored=False)
+    point, _ = _estimates(PosteriorLocalizer(grid, ROBOT, bare), ex, grid)
+    err = np.linalg.norm(point - np.asarray(ex.truth.contact_point), axis=-1)
+    assert reach["misses"] == pytest.approx(np.mean(err[np.asarray(ex.contact)] >= 0.04))
+    assert reach["misses a refinement disfavours"] <= reach["misses"]
+    moved = refinement_reach(ROBOT, [(grid, _altered_truth(ex))])
+    assert moved["misses"] == 1.0  # every point 0.5 m off: all missed

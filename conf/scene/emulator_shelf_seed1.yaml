@@ -1,4 +1,5 @@
-# The shelf domain's scene of seed 1 as a real scene file, for an end-to-end dry run against the
+# The shelf domain's scene of seed 1 (domain.preset=v1, the distribution before the presets)
+# as a real scene file, for an end-to-end dry run against the
 # emulator (python -m experiments.run ~experiment backend=rtde robot.host=127.0.0.1
 # scene=conf/scene/emulator_shelf_seed1.yaml contact=cpf). Base frame, metres and radians.
 # known: the cabinet's walls and floor; unknown: the domain's unknown region; emulator_obstacles:

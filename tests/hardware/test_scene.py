@@ -57,7 +57,8 @@ def test_scene_file_of_a_sampled_scene_gives_that_scenes_task():
     from blindjax.world import scenes as scene_lib
 
     path = EXAMPLE.with_name("emulator_shelf_seed1.yaml")
-    sampled = scene_lib.sample_seeds("shelf", np.asarray([1], np.uint32))
+    # The file predates the difficulty presets: seed 1 of the v1 distribution.
+    sampled = scene_lib.sample_seeds("shelf", np.asarray([1], np.uint32), scene_lib.preset("shelf", "v1"))
     task, offset, shape = scene_task(load_scene(path), sampled.grid)
     assert (offset, shape) == (sampled.unknown_offset, sampled.unknown_shape)
     np.testing.assert_array_equal(np.asarray(task.known_dist[0]) == 0, np.asarray(sampled.known_occupancy[0]))

@@ -49,6 +49,7 @@ from experiments.config import (
     resume_key,
     to_spec,
 )
+from experiments.scene_choice import SceneChoices
 from experiments.store import TrialStore
 
 MAX_ATTEMPTS = 20  # candidate scenes tried per scene index before giving up
@@ -98,6 +99,7 @@ class Job:
         self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, planner=planner,
                          executor=self.executor, localizer=localizer, predictor=predictor,
                          mesh=self.mesh)
+        self.choices = SceneChoices.for_spec(spec, SOLVABLE_STEPS)
 
     def _solvable(self, scenes) -> np.ndarray:
         """Does a path exist in G with full knowledge of the obstacles (deterministic budget)?
@@ -117,27 +119,38 @@ class Job:
         return task_of(scenes)
 
     def scenes_for(self, indices: list[int]):
-        """The solvable scene of each index: candidates (seed, index, attempt) in order."""
-        chosen = {}
-        attempt = {i: 0 for i in indices}
-        pending = list(indices)
-        while pending:
-            seeds = [scene_seed(self.spec.seed, i, attempt[i]) for i in pending]
-            batch = scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
-                                           self.spec.domain_config)
-            ok = self._solvable(batch)
-            still = []
-            for j, i in enumerate(pending):
-                if ok[j]:
-                    chosen[i] = seeds[j]
-                else:
-                    attempt[i] += 1
-                    if attempt[i] >= MAX_ATTEMPTS:
-                        raise RuntimeError(
-                            f"no solvable {self.spec.domain} scene for index {i} in "
-                            f"{MAX_ATTEMPTS} candidates: the domain generator or lattice is off")
-                    still.append(i)
-            pending = still
+        """The solvable scene of each index: the first of its candidates (seed, index, attempt)
+        that `_solvable` passes, looked up in `self.choices` first and recorded there.
+
+        Every round checks len(indices) candidates (the pending indices' next attempts, padded),
+        so the check compiles once, at the shape the loop's own plans have.
+        """
+        chosen = self.choices.lookup(indices)
+        attempt = {i: 0 for i in indices if i not in chosen}
+        width = len(indices)
+        found = {}
+        while attempt:
+            per = max(1, width // len(attempt))  # attempts of each pending index this round
+            cands = [(i, a) for i, a0 in attempt.items()
+                     for a in range(a0, min(a0 + per, MAX_ATTEMPTS))]
+            seeds = [scene_seed(self.spec.seed, i, a) for i, a in cands]
+            padded = seeds + seeds[-1:] * (width - len(seeds))
+            ok = self._solvable(scene_lib.sample_seeds(
+                self.spec.domain, np.asarray(padded, np.uint32), self.spec.domain_config))
+            for (i, a), seed, good in zip(cands, seeds, ok):
+                if good and i not in found:  # candidates are in attempt order
+                    found[i] = seed
+            for i in list(attempt):
+                if i in found:
+                    del attempt[i]
+                    continue
+                attempt[i] += per
+                if attempt[i] >= MAX_ATTEMPTS:
+                    raise RuntimeError(
+                        f"no solvable {self.spec.domain} scene for index {i} in "
+                        f"{MAX_ATTEMPTS} candidates: the domain generator or lattice is off")
+        self.choices.record(found)
+        chosen.update(found)
         seeds = [chosen[i] for i in indices]
         return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
                                            self.spec.domain_config)

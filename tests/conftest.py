@@ -29,6 +29,12 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
+# Scene choices (experiments.scene_choice) are cached per session, not in the user's home.
+if "BLINDJAX_SCENE_CACHE" not in os.environ:
+    _scenes = tempfile.mkdtemp(prefix="blindjax-test-scenes-")
+    os.environ["BLINDJAX_SCENE_CACHE"] = _scenes
+    atexit.register(shutil.rmtree, _scenes, ignore_errors=True)
+
 # The suite runs on xdist workers (pyproject's addopts). Tests marked `quiet_cpu` (the arm
 # emulator's real-time 500 Hz loop, motion timeouts, braking times measured on the wall clock)
 # run alone: a readers-writer lock over files shared by the workers, taken around each test's

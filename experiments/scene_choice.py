@@ -8,7 +8,7 @@ one domain makes the same choices. They are looked up here before anything is pl
 the shipped choices (`results/scenes/`, made by this module's `main`), then in the cache the runs
 write (`$BLINDJAX_SCENE_CACHE`, default `~/.cache/blindjax/scenes`). On an H100 the 200-scene
 choice of the `paper` pipes preset took 173 s (one round: the CPU finds all 200 first candidates
-solvable), more than a whole CHS job of the v1 scenes (122 s), and every job paid it again.
+solvable, in either domain), more than a whole CHS job of the v1 scenes (122 s), and every job paid it again.
 
     python -m experiments.scene_choice experiment=table1 domain=pipes n_scenes=200 --out results/scenes
 """

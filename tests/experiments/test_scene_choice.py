@@ -108,7 +108,7 @@ def test_the_real_check_chooses_the_same_scenes_for_every_planner(tmp_path):
     assert any(s != R.scene_seed(0, i, 0) for i, s in enumerate(got["chs"]))  # some retried
 
 
-@pytest.mark.parametrize("domain", ["pipes"])
+@pytest.mark.parametrize("domain", ["pipes", "shelf"])
 def test_the_shipped_table1_choices_are_found_by_the_table1_jobs(domain, tmp_path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["experiment=table1", f"domain={domain}"])

@@ -5,12 +5,10 @@ Scene `i` of a job is the first solvable candidate of `scene_seed(seed, i, 0), (
 solvability check runs, not on the planner (with nothing learned every planner's edge cost is
 c_dist or infinite; tests/experiments/test_scene_choice.py checks it), so every job of a sweep in
 one domain makes the same choices. They are looked up here before anything is planned: first in
-the shipped choices (`results/scenes/`, made by this module's `main`), then in the cache the runs
+the shipped choices (`results/scenes/`, made by `python -m experiments.choose_scenes`), then in the cache the runs
 write (`$BLINDJAX_SCENE_CACHE`, default `~/.cache/blindjax/scenes`). On an H100 the 200-scene
 choice of the `paper` pipes preset took 173 s (one round: the CPU finds all 200 first candidates
 solvable, in either domain), more than a whole CHS job of the v1 scenes (122 s), and every job paid it again.
-
-    python -m experiments.scene_choice experiment=table1 domain=pipes n_scenes=200 --out results/scenes
 """
 
 from __future__ import annotations
@@ -98,36 +96,3 @@ class SceneChoices:
             os.replace(tmp, directory / self.name)
         except OSError as e:  # a read-only home: the job still runs, the next one chooses again
             print(f"scene choices not cached in {directory} ({e})", file=sys.stderr)
-
-
-def main(argv=None):
-    """Choose the scenes of a job's configuration (Hydra overrides) and write them to --out."""
-    import argparse
-
-    from hydra import compose, initialize_config_dir
-
-    from experiments.config import CONFIG_DIR, to_spec
-    from experiments.run import SOLVABLE_STEPS, Job
-
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--out", type=pathlib.Path, default=None,
-                    help=f"directory to write the choices to (default: the cache, {cache_dir()})")
-    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the job, e.g. domain=shelf")
-    a = ap.parse_args(argv)
-    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
-        cfg = compose("config", overrides=a.overrides)
-    spec = to_spec(cfg, output_dir=tempfile.mkdtemp(prefix="scene_choice-"))
-    job = Job(spec)
-    indices = list(range(spec.n_scenes))
-    chosen = {}
-    for k in range(0, len(indices), spec.batch_size):
-        batch = indices[k:k + spec.batch_size]
-        seeds, _ = job.scenes_for(batch)
-        chosen.update(zip(batch, seeds))
-    choices = SceneChoices.for_spec(spec, SOLVABLE_STEPS)
-    choices.record(chosen, a.out)
-    print(f"{len(chosen)} {spec.domain} scenes -> {(a.out or choices.write_dir) / choices.name}")
-
-
-if __name__ == "__main__":
-    main()

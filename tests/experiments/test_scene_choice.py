@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hydra import compose, initialize_config_dir
 
+from experiments import choose_scenes
 from experiments import run as R
 from experiments.config import CONFIG_DIR, to_spec
 from experiments.scene_choice import SHIPPED_DIR, SceneChoices
@@ -93,6 +94,16 @@ def test_a_damaged_cache_file_is_chosen_again_and_rewritten(seed_job, tmp_path, 
     assert seeds == [reference_choice(0, 0), reference_choice(0, 1)]
     assert "unreadable" in capsys.readouterr().err
     assert json.loads(path.read_text())["seeds"] == {"0": seeds[0], "1": seeds[1]}
+
+
+def test_choose_scenes_writes_what_a_job_then_finds(tmp_path, capsys):
+    choose_scenes.main(["--out", str(tmp_path), "~experiment", "domain=empty", "n_scenes=3", "batch_size=2"])
+    assert "3 empty scenes ->" in capsys.readouterr().out
+    job = R.Job(spec_for(tmp_path, "domain=empty", "planner=cmax"))
+    shipped = SceneChoices(job.choices.key, [tmp_path], None).lookup(range(4))
+    assert sorted(shipped) == [0, 1, 2]
+    job.choices = SceneChoices(job.choices.key, [], None)
+    assert job.scenes_for([0, 1, 2])[0] == [shipped[i] for i in range(3)]
 
 
 @pytest.mark.slow

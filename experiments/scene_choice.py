@@ -5,10 +5,11 @@ Scene `i` of a job is the first solvable candidate of `scene_seed(seed, i, 0), (
 solvability check runs, not on the planner (with nothing learned every planner's edge cost is
 c_dist or infinite; tests/experiments/test_scene_choice.py checks it), so every job of a sweep in
 one domain makes the same choices. They are looked up here before anything is planned: first in
-the shipped choices (`results/scenes/`, made by `python -m experiments.choose_scenes`), then in the cache the runs
-write (`$BLINDJAX_SCENE_CACHE`, default `~/.cache/blindjax/scenes`). On an H100 the 200-scene
-choice of the `paper` pipes preset took 173 s (one round: the CPU finds all 200 first candidates
-solvable, in either domain), more than a whole CHS job of the v1 scenes (122 s), and every job paid it again.
+the shipped choices (`results/scenes/`, made by `python -m experiments.choose_scenes`; a checkout's
+alone, the wheel does not carry them), then in the cache the runs write (`$BLINDJAX_SCENE_CACHE`,
+default `~/.cache/blindjax/scenes`). On an H100 the 200-scene choice of the `paper` pipes preset
+took 173 s (one round: the CPU finds all 200 first candidates solvable, in either domain), more
+than a whole CHS job of the v1 scenes (122 s), and every job of a sweep paid it again.
 """
 
 from __future__ import annotations

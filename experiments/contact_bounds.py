@@ -33,7 +33,6 @@ def _errors_fn(robot, grid, config: PosteriorConfig):
                 jnp.min(jnp.where(ok[cand], dist[cand], jnp.inf)))
 
     def one(q, qd, residual, known, truth, link):
-        residual = jnp.mean(residual[-config.residual_samples:], axis=0)
         # uniform link weights add log 1 = 0, so telling the true link only adds its mask
         log_w, points, _ = log_posterior(robot, q, qd, residual, known, grid,
                                          jnp.ones(N_LINKS), config)
@@ -51,19 +50,28 @@ def bound_errors(robot, groups, config: PosteriorConfig | None = None) -> dict:
     Known free is what `evaluate` gives the localizers: the execution's own `free`. config:
     the posterior's settings (default: `contact=posterior`'s)."""
     config = config or PosteriorConfig()
-    fns, rows, links = {}, [], []
+    done = _per_contact(groups, config, lambda grid: _errors_fn(robot, grid, config),
+                        "contact_point", "contact_link")
+    errors = np.concatenate([np.where(np.asarray(ex.contact)[:, None], e, np.inf)
+                             for ex, e in done])
+    return {**{name: errors[:, i] for i, name in enumerate(BOUNDS)},
+            "link": np.concatenate([np.asarray(ex.truth.contact_link) for ex, _ in done])}
+
+
+def _per_contact(groups, config: PosteriorConfig, make_fn, *truth: str):
+    """[(Execution, make_fn(grid)(q, q̇, residual, known free, *truth fields) (N, k))] over
+    groups [(grid, Execution)]; one jitted function per grid, the residual window reduced as
+    the posterior reduces it."""
+    fns, done = {}, []
     for grid, ex in groups:
         if id(grid) not in fns:
-            fns[id(grid)] = _errors_fn(robot, grid, config)
+            fns[id(grid)] = make_fn(grid)
         s = ex.signals
-        e = np.asarray(fns[id(grid)](s.q[:, -1], motion_direction(ex), s.residual,
-                                     jnp.asarray(ex.free, bool), ex.truth.contact_point,
-                                     ex.truth.contact_link))
-        rows.append(np.where(np.asarray(ex.contact)[:, None], e, np.inf))
-        links.append(np.asarray(ex.truth.contact_link))
-    errors = np.concatenate(rows)
-    return {**{name: errors[:, i] for i, name in enumerate(BOUNDS)},
-            "link": np.concatenate(links)}
+        residual = jnp.mean(jnp.asarray(s.residual)[:, -config.residual_samples:], axis=1)
+        out = fns[id(grid)](s.q[:, -1], motion_direction(ex), residual,
+                            jnp.asarray(ex.free, bool), *(getattr(ex.truth, f) for f in truth))
+        done.append((ex, np.asarray(out)))
+    return done
 
 
 def summarize_bounds(found: dict) -> dict:
@@ -83,7 +91,6 @@ def _reach_fn(robot, grid, config: PosteriorConfig):
     bare = dataclasses.replace(config, admissible=False, unexplored=False)
 
     def one(q, qd, residual, known, truth):
-        residual = jnp.mean(residual[-config.residual_samples:], axis=0)
         log_w, points, normals = log_posterior(robot, q, qd, residual, known, grid,
                                                jnp.ones(N_LINKS), bare)
         moving_in, unexplored = refinement_masks(robot, q, qd, known, grid, normals, points,
@@ -107,14 +114,8 @@ def refinement_reach(robot, groups, config: PosteriorConfig | None = None) -> di
     nearest sample a refinement disfavours (what the refinements can cost).
     groups as `bound_errors`'s -> {REACH name: fraction of all contacts, "n": contacts}."""
     config = config or PosteriorConfig()
-    fns, rows = {}, []
-    for grid, ex in groups:
-        if id(grid) not in fns:
-            fns[id(grid)] = _reach_fn(robot, grid, config)
-        s = ex.signals
-        r = np.asarray(fns[id(grid)](s.q[:, -1], motion_direction(ex), s.residual,
-                                     jnp.asarray(ex.free, bool), ex.truth.contact_point))
-        rows.append(r[np.asarray(ex.contact)])
-    flags = np.concatenate(rows).astype(bool)
+    done = _per_contact(groups, config, lambda grid: _reach_fn(robot, grid, config),
+                        "contact_point")
+    flags = np.concatenate([r[np.asarray(ex.contact)] for ex, r in done]).astype(bool)
     return {**{name: float(flags[:, i].mean()) for i, name in enumerate(REACH)},
             "n": int(len(flags))}

@@ -128,15 +128,16 @@ class Job:
         chosen = self.choices.lookup(indices)
         attempt = {i: 0 for i in indices if i not in chosen}
         width = len(indices)
-        found = {}
+        found, last = {}, None
         while attempt:
             per = max(1, width // len(attempt))  # attempts of each pending index this round
             cands = [(i, a) for i, a0 in attempt.items()
                      for a in range(a0, min(a0 + per, MAX_ATTEMPTS))]
             seeds = [scene_seed(self.spec.seed, i, a) for i, a in cands]
             padded = seeds + seeds[-1:] * (width - len(seeds))
-            ok = self._solvable(scene_lib.sample_seeds(
-                self.spec.domain, np.asarray(padded, np.uint32), self.spec.domain_config))
+            last = padded, scene_lib.sample_seeds(
+                self.spec.domain, np.asarray(padded, np.uint32), self.spec.domain_config)
+            ok = self._solvable(last[1])
             for (i, a), seed, good in zip(cands, seeds, ok):
                 if good and i not in found:  # candidates are in attempt order
                     found[i] = seed
@@ -152,6 +153,8 @@ class Job:
         self.choices.record(found)
         chosen.update(found)
         seeds = [chosen[i] for i in indices]
+        if last is not None and last[0] == seeds:  # the usual case: every first candidate
+            return seeds, last[1]
         return seeds, scene_lib.sample_seeds(self.spec.domain, np.asarray(seeds, np.uint32),
                                            self.spec.domain_config)
 

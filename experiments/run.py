@@ -17,6 +17,7 @@ code is 3 for a fault, 128 + the signal for an interrupt, 1 for a refused pre-fl
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -74,6 +75,16 @@ def job_mesh(devices: int | None):
     return None if n == 1 else scene_mesh(local[:n])
 
 
+def trained_elsewhere(meta: dict | None, domain_config) -> dict[str, tuple]:
+    """{setting: (trained on, this job)} where a predictor checkpoint's training scenes
+    (its model.json's metrics.domain_config) differ from the job's domain settings."""
+    trained = ((meta or {}).get("metrics") or {}).get("domain_config")
+    if trained is None or domain_config is None:
+        return {}
+    here = json.loads(json.dumps(dataclasses.asdict(domain_config)))
+    return {k: (trained.get(k), v) for k, v in here.items() if trained.get(k) != v}
+
+
 class Job:
     """The scenes, stages, jitted loop and solvability filter of one job."""
 
@@ -96,6 +107,11 @@ class Job:
         self.executor = stage(BACKENDS, spec.backend, self.grid, self.robot)
         localizer = stage(LOCALIZERS, spec.contact, self.grid, self.robot)
         predictor = stage(PREDICTORS, spec.predictor, spec.domain)
+        differ = trained_elsewhere(getattr(predictor, "meta", None), spec.domain_config)
+        if differ:  # a transfer experiment is legitimate, but it should never be a surprise
+            print(f"warning: the {spec.predictor.name} checkpoint was trained on {spec.domain} "
+                  "scenes with other settings (trained on -> this job): " + ", ".join(
+                      f"{k}={a} -> {b}" for k, (a, b) in differ.items()), file=sys.stderr)
         self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, planner=planner,
                          executor=self.executor, localizer=localizer, predictor=predictor,
                          mesh=self.mesh)

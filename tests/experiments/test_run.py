@@ -137,3 +137,17 @@ def test_a_malformed_config_file_is_one_line_naming_its_file_and_line(tmp_path):
     check_config_yaml(["planner=chs"])
     bad.write_text("name: chs\nalpha: [1, 2]\n")
     check_config_yaml(["--config-dir", str(tmp_path)])
+
+
+def test_a_checkpoint_trained_on_other_scene_settings_is_named():
+    from blindjax.world.scenes.shelf import PRESETS
+    import dataclasses
+    meta = {"metrics": {"domain_config": dataclasses.asdict(PRESETS["v1"])}}
+    differ = R.trained_elsewhere(meta, PRESETS["paper"])
+    # the two presets as spelled out in blindjax/world/scenes/shelf.py
+    assert differ == {"clearance": (0.04, 0.0), "direct_probability": (0.25, 0.0),
+                      "min_partitions": (1, 2), "min_objects": (6, 9), "max_blockers": (2, 12),
+                      "blocker_points": (8, 16)}
+    assert R.trained_elsewhere(meta, PRESETS["v1"]) == {}
+    assert R.trained_elsewhere({"metrics": {}}, PRESETS["paper"]) == {}
+    assert R.trained_elsewhere(None, None) == {}

@@ -1,5 +1,6 @@
 """The Hydra runner end to end on the fast `empty` domain: rows, resume, determinism, errors."""
 
+import dataclasses
 import os
 import signal
 import subprocess
@@ -12,6 +13,7 @@ import pyarrow.parquet as pq
 import pytest
 from hydra import compose, initialize_config_dir
 
+from blindjax.world.scenes.shelf import PRESETS
 from experiments import run as R
 from experiments.config import CONFIG_DIR, check_config_yaml, to_spec
 
@@ -140,8 +142,6 @@ def test_a_malformed_config_file_is_one_line_naming_its_file_and_line(tmp_path):
 
 
 def test_a_checkpoint_trained_on_other_scene_settings_is_named():
-    from blindjax.world.scenes.shelf import PRESETS
-    import dataclasses
     meta = {"metrics": {"domain_config": dataclasses.asdict(PRESETS["v1"])}}
     differ = R.trained_elsewhere(meta, PRESETS["paper"])
     # the two presets as spelled out in blindjax/world/scenes/shelf.py

@@ -418,10 +418,70 @@ def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s",
     caption = CAPTION + (" " + PAPER_NOTE if paper else "")
     md = ("**Table I.** " + caption + "\n\n" + "\n".join(lines) + "\n\n"
           + "*Note:* " + PLAN_NOTES[plan_column] + "\n")
+    effect = render_effects(cells, paper)
+    if effect:
+        md += "\n" + effect
     if settings:
         md += "\n*Settings:*\n\n" + "".join(f"- **{name}:** {text}\n"
                                                for name, text in _settings_items(settings))
     return md
+
+
+# --------------------------------------------------------------------------------------------
+# The predictors' effect: each predictor row against the same planner without a predictor
+
+EFFECT_NOTE = (
+    "Each predictor against the same planner and domain without one: iterations cut = Num Iter. "
+    "without / with, Δ success = Succ. Rate with − without, total ratio = Total (s) without / "
+    "with (above 1: faster with the predictor).")
+
+
+@dataclass(frozen=True)
+class Effect:
+    iter_cut: float
+    succ_change: float
+    total_ratio: float
+
+
+def _effect(base, with_pred) -> Effect:
+    ratio = lambda a, b: a / b if b > 0 else math.nan  # noqa: E731
+    return Effect(iter_cut=ratio(base[0], with_pred[0]), succ_change=with_pred[1] - base[1],
+                  total_ratio=ratio(base[2], with_pred[2]))
+
+
+def effects(cells, paper: bool = False) -> dict[tuple[str, str, str], Effect]:
+    """{(planner, predictor, domain): Effect} of every predictor cell whose planner has a
+    predictor-free cell in the same domain; `paper`: the same from the paper's Table I."""
+    if paper:
+        cells = {(*row, d): (v[1], v[0], v[5]) for row, by in PAPER.items() for d, v in by.items()}
+    else:
+        cells = {k: (c.iters, c.succ, c.total) for k, c in cells.items()}
+    return {(p, q, d): _effect(cells[(p, "none", d)], v) for (p, q, d), v in cells.items()
+            if q != "none" and (p, "none", d) in cells}
+
+
+def render_effects(cells, paper: bool = False) -> str:
+    """A markdown table of `effects` (the paper's in parentheses with `paper`); '' if none."""
+    ours, ref = effects(cells), effects(cells, paper=True) if paper else {}
+    if not ours:
+        return ""
+    fmt = {"iter_cut": "{:.2f}×", "succ_change": "{:+.2f}", "total_ratio": "{:.2f}×"}
+    lines = ["| Domain | Planner + predictor | Iterations cut | Δ success | Total ratio |",
+             "|---|---|---:|---:|---:|"]
+    for domain in table_domains(cells):
+        for row in ROWS + tuple(sorted({(p, q) for p, q, _ in ours} - set(ROWS))):
+            e = ours.get((*row, domain))
+            if e is None:
+                continue
+            vals = []
+            for field, f in fmt.items():
+                v = getattr(e, field)
+                text = "–" if math.isnan(v) else f.format(v)
+                if (*row, domain) in ref:
+                    text += " (" + f.format(getattr(ref[(*row, domain)], field)) + ")"
+                vals.append(text)
+            lines.append(f"| {domain_title(domain)} | {label(*row)} | " + " | ".join(vals) + " |")
+    return "*Predictor effect.* " + EFFECT_NOTE + "\n\n" + "\n".join(lines) + "\n"
 
 
 _LATEX_CHARS = {"\\": r"\textbackslash{}", "%": r"\%", "&": r"\&", "_": r"\_", "#": r"\#",

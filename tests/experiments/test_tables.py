@@ -394,3 +394,26 @@ def test_settings_note_refuses_a_broken_meta(tmp_path):
     (job / "store_meta.json").write_text("{not json", encoding="utf-8")
     with pytest.raises(ValueError, match=r"store_meta.json is not valid JSON"):
         tables.settings_note(tables.load_trials([job]))
+
+
+def _cell(iters, succ, total):
+    return tables.Cell(n=10, succ=succ, iters=iters, iters_success=None, plan=0.0, exec=0.0,
+                  pred=0.0, total=total)
+
+
+def test_predictor_effect_against_the_same_planner_without_one():
+    cells = {("chs", "none", "pipes"): _cell(10.0, 0.8, 300.0),
+             ("chs", "cnn", "pipes"): _cell(4.0, 0.95, 150.0),
+             ("cmax", "cnn", "pipes"): _cell(5.0, 0.7, 100.0)}  # no CMAX row to compare with
+    effect = tables.effects(cells)
+    assert set(effect) == {("chs", "cnn", "pipes")}
+    e = effect[("chs", "cnn", "pipes")]
+    assert (e.iter_cut, round(e.succ_change, 9), e.total_ratio) == (2.5, 0.15, 2.0)
+    md = tables.render_effects(cells, paper=True)
+    # the paper's CHS -> CHS + CNN on pipes: 11.15 / 5.76 iterations, 0.83 -> 1.00,
+    # 347.14 / 200.22 s
+    assert ("| Pipes (Valve Manipulation) | CHS + CNN | 2.50× (1.94×) | +0.15 (+0.17) "
+            "| 2.00× (1.73×) |") in md
+    assert "CMAX + CNN" not in md
+    assert tables.render_effects({("chs", "none", "pipes"): _cell(1.0, 1.0, 1.0)}) == ""
+    assert "*Predictor effect.*" in tables.render_markdown(cells, paper=True)

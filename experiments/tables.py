@@ -11,7 +11,8 @@ Succ. Rate, Num Iter., Iter. (succ.) (the mean over successful trials only; not 
 Plan/Exec/Pred/Total (s) and n. `--paper` puts the paper's value in parentheses beside each of
 ours (and lists all nine rows). `--plan-column` picks the trial column that Plan (s) shows (see
 `PLAN_NOTES`). Under the table a settings note lists the budgets and settings of the jobs (from
-their `store_meta.json`, see `settings_note`). Writes `<out>.md`, `<out>.tex` and `<out>.png`.
+their `store_meta.json`, see `settings_note`) and, in the markdown, each predictor's effect
+against the same planner without one (`effects`). Writes `<out>.md`, `<out>.tex` and `<out>.png`.
 """
 
 from __future__ import annotations

@@ -20,11 +20,12 @@
 # EXTRA_TRAIN (env) adds key=value settings to every train step, e.g. "batch=64 lr=2e-3";
 # GEN_BATCH (env, default 256) is gen_data's batch.
 # Back in $OUT: predictors.tgz (metrics JSON, figures, bench JSON, gen_data's samples/s in
-# results/bench/gen_data_<domain>.json), ckpt_<kind>_<domain>.tgz (the shipped checkpoints)
-# and data_<domain>.tgz (the data set, ~0.25 kB a sample). The resumable
+# results/bench/gen_data_<domain>.json), ckpt_<kind>_<domain>.tgz (the checkpoints this call
+# trained) and data_<domain>.tgz (the data sets it generated, ~0.25 kB a sample). The resumable
 # training state stays in results/device/train on the machine (params + Adam + best: ~17 MB
 # a model, over the return limit): a warm machine resumes, a fresh one starts that model over.
-# Back here: for f in FILES_AT/*.tgz; do tar xzf "$f"; done   (then carry "data" next time)
+# Back here: bash experiments/device_unpack.sh FILES_AT   (then carry "data" next time to
+# resume its generation)
 set -uo pipefail
 if [ -z "${SKIP_WHEELS:-}" ]; then  # SKIP_WHEELS=1: the environment has them (a local dry run)
   python3 -m pip install -q --no-index --no-deps --no-compile --no-cache-dir --target /tmp/site \
@@ -35,14 +36,19 @@ export JAX_COMPILATION_CACHE_DIR=$PWD/results/device/jax_cache
 export JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS=2
 nvidia-smi --query-gpu=name,memory.total --format=csv,noheader
 mkdir -p results/bench results/predictors data/predictors "$JAX_COMPILATION_CACHE_DIR"
-pack() {  # at most 8 files, each under 16 MB (a checkpoint of the default widths is ~4.5 MB)
+# Only what this call's steps made comes back: $OUT holds at most 8 files (each under 16 MB;
+# a checkpoint of the default widths is ~4.5 MB), and device_run.sh may add its own after this.
+made=()
+pack() {
   tar czf "$OUT/predictors.tgz" results/predictors results/figures/predictor_* \
     results/bench/predictors_* results/bench/gen_data_* 2>/dev/null
-  for d in results/checkpoints/cnn/* results/checkpoints/diffusion/*; do
-    [ -f "$d/model.json" ] && tar czf "$OUT/ckpt_$(basename "$(dirname "$d")")_$(basename "$d").tgz" "$d"
-  done
-  for d in data/predictors/*/; do
-    [ -f "$d/manifest.json" ] && tar czf "$OUT/data_$(basename "$d").tgz" "$d"
+  for m in "${made[@]}"; do
+    IFS=: read -r what dom <<< "$m"
+    case $what in
+      data) d=data/predictors/$dom; [ -f "$d/manifest.json" ] && tar czf "$OUT/data_$dom.tgz" "$d" ;;
+      *) d=results/checkpoints/$what/$dom
+         [ -f "$d/model.json" ] && tar czf "$OUT/ckpt_${what}_$dom.tgz" "$d" ;;
+    esac
   done
   ls -la "$OUT"
 }
@@ -50,6 +56,7 @@ trap pack EXIT
 for step in "$@"; do
   IFS=: read -r what a b c <<< "$step"
   t0=$(date +%s)
+  [ "$what" = bench ] || made+=("$what:$a")
   case $what in
     data)
       gb=${GEN_BATCH:-256} n=$b
@@ -71,7 +78,10 @@ print(min(max(n, int(sys.argv[4])), int(sys.argv[3])))" "$c" 0 \
       timeout "$rest" python3 -m experiments.gen_data domain="$a" n="$n" \
         batch="$gb" shard=2048 out=data/predictors hydra.run.dir="results/device/gen_data/$a" \
         2>&1 | tr '\r' '\n' | grep -E "^\{|Error|100%" | tail -3 | tee "/tmp/gen_$a.log"
-      grep -E "^\{" "/tmp/gen_$a.log" > "results/bench/gen_data_$a.json" || rm -f "results/bench/gen_data_$a.json" ;;
+      # a resumed generation with nothing left to make prints no rate: keep the last one
+      if grep -E "^\{" "/tmp/gen_$a.log" > "/tmp/gen_$a.json"; then
+        mv "/tmp/gen_$a.json" "results/bench/gen_data_$a.json"
+      fi ;;
     cnn|diffusion)
       # shellcheck disable=SC2086
       python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" out=results/checkpoints results=results \

@@ -1,7 +1,11 @@
 #!/usr/bin/env bash
-# Unpack what experiments/device_run.sh sent back into the places we ship it from:
+# Unpack what experiments/device_run.sh and device_train.sh sent back into the places we ship
+# it from:
 #   bash experiments/device_unpack.sh FILES_AT
-# FILES_AT: the folder holding results.tgz (run's files_at). Sweep jobs with trials go to
+# FILES_AT: the folder holding results.tgz and/or device_train.sh's archives (run's files_at).
+# A checkpoint (ckpt_KIND_DOMAIN.tgz) replaces results/checkpoints/KIND/DOMAIN whole (orbax
+# names its files by content, so old and new ones must not mix); predictors.tgz brings the
+# training metrics, figures and bench JSON, data_DOMAIN.tgz the data set. Sweep jobs with trials go to
 # results/tables/table1_sweep/DOMAIN-PLANNER/ (trials.parquet, store_meta.json, config.yaml),
 # their wall times are appended to its sweep_wall.txt, GPU bench JSON goes to results/bench/ and
 # the compilation cache to results/device/jax_cache (carry it next time). Then re-render with
@@ -12,13 +16,28 @@
 set -euo pipefail
 src=${1:?usage: device_unpack.sh FILES_AT}
 gpu_bench() {  # copy the non-CPU bench JSON of folder $1 to results/bench/
+  mkdir -p results/bench
   for f in "$1"/*.json; do
     [ -f "$f" ] || continue
     case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
   done
 }
+trained=0
+for f in "$src"/ckpt_*.tgz; do
+  [ -f "$f" ] || continue
+  name=${f##*/ckpt_}; name=${name%.tgz}; kind=${name%%_*}; dom=${name#*_}
+  rm -rf "results/checkpoints/$kind/$dom"
+  tar xzf "$f"
+  [ -f "results/checkpoints/$kind/$dom/model.json" ] || { echo "$f holds no $kind/$dom checkpoint" >&2; exit 1; }
+  echo "checkpoint $kind/$dom -> results/checkpoints/$kind/$dom"; trained=1
+done
+for f in "$src"/predictors.tgz "$src"/data_*.tgz; do
+  [ -f "$f" ] || continue
+  tar xzf "$f" && echo "$(basename "$f") unpacked"; trained=1
+done
 if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so far
-  ls "$src"/*.json >/dev/null 2>&1 || { echo "no results.tgz or bench JSON in $src" >&2; exit 1; }
+  ls "$src"/*.json >/dev/null 2>&1 || [ "$trained" = 1 ] \
+    || { echo "no results.tgz, training archive or bench JSON in $src" >&2; exit 1; }
   gpu_bench "$src"
   exit 0
 fi

@@ -1,0 +1,10 @@
+- experiment=table1
+- domain=shelf
+- planner=chs
+- predictor=cnn
+- n_scenes=24
+- batch_size=8
+- loop.pop_batch=64
+- loop.capacity=524288
+- loop.plan_timeout_s=900
+- loop.plan_max_expansions=40000

@@ -454,7 +454,9 @@ def effects(cells, paper: bool = False) -> dict[tuple[str, str, str], Effect]:
     """{(planner, predictor, domain): Effect} of every predictor cell whose planner has a
     predictor-free cell in the same domain; `paper`: the same from the paper's Table I."""
     if paper:
-        cells = {(*row, d): (v[1], v[0], v[5]) for row, by in PAPER.items() for d, v in by.items()}
+        named = {(*row, d): dict(zip(PAPER_METRICS, v)) for row, by in PAPER.items()
+                 for d, v in by.items()}
+        cells = {k: (v["iters"], v["succ"], v["total"]) for k, v in named.items()}
     else:
         cells = {k: (c.iters, c.succ, c.total) for k, c in cells.items()}
     return {(p, q, d): _effect(cells[(p, "none", d)], v) for (p, q, d), v in cells.items()
@@ -470,7 +472,7 @@ def render_effects(cells, paper: bool = False) -> str:
     lines = ["| Domain | Planner + predictor | Iterations cut | Δ success | Total ratio |",
              "|---|---|---:|---:|---:|"]
     for domain in table_domains(cells):
-        for row in ROWS + tuple(sorted({(p, q) for p, q, _ in ours} - set(ROWS))):
+        for row in _rows(cells, paper=False):
             e = ours.get((*row, domain))
             if e is None:
                 continue

@@ -281,14 +281,12 @@ class Loop:
         return search.plan(lattice, self.edge_cost, data, z_goal, heuristic_fn=self.heuristic,
                            settings=settings, max_steps=max_steps)
 
-    def plan(self, task: Task, belief: Belief, active: np.ndarray, **search_kw):
+    def plan(self, task: Task, belief: Belief, **search_kw):
         """Plan from each scene's current vertex with what its belief holds."""
         lattice, z_goal = self.lattices(task, belief)
-        # Only the hypothesis slots and voxel slots in use are searched against (powers of two
-        # of them, so that few variants compile).
-        used = int(np.max(np.asarray(belief.n_kappa)[active], initial=0))
-        h = 0 if used == 0 else min(1 << (used - 1).bit_length(), self.config.n_kappa)
-        data = costs.pack_sets(belief.data.replace(z_offset=belief.z), h)
+        # Every hypothesis slot, used or not: one shape, so one compiled plan per batch size
+        # (the edge cost's loops stop at the slots and voxels in use).
+        data = costs.pack_sets(belief.data.replace(z_offset=belief.z))
         return self.search(lattice, data, z_goal, **search_kw)
 
     def paths(self, task: Task, belief: Belief, result: search.PlanResult):
@@ -412,7 +410,7 @@ class Loop:
             belief = self.with_levels(belief)
             jax.block_until_ready(belief.data.level_dist)
             prep = time.perf_counter() - t
-            result = self.plan(task, belief, active)
+            result = self.plan(task, belief)
             status = np.asarray(result.status)
             plan_wall = prep + float(np.max(np.asarray(result.wall_s)[active]))
             m["plan_s"][active] += plan_wall / n_active

@@ -12,6 +12,9 @@ call per shape) and take the median of repeats, synchronising on the outputs.
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import argparse
 import json
 import platform
@@ -119,7 +122,8 @@ def bench_world(batches: list[int], domain: str = "pipes", max_scenes: int = 409
     return write_bench("world", record)
 
 
-def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostData:
+def hypotheses(grid, robot, task: Task, true_dist, n: int, key,
+               slots: int = LoopConfig.n_kappa) -> costs.CostData:
     """CHS data with up to n hypothesis sets per scene, made the way the loop makes them
     (true_dist: (B, X, Y, Z) distance fields of the true occupancy).
 
@@ -129,14 +133,15 @@ def hypotheses(grid, robot, task: Task, true_dist, n: int, key) -> costs.CostDat
     before the contact are known-free: their voxels are subtracted from every set, as the loop
     subtracts every executed sweep. A set is the voxels of the links from the first touching
     one to the end, inside the unknown region. A scene with fewer than n such contacts keeps
-    the remaining slots empty (`sets_mean` reports it).
+    the remaining slots empty (`sets_mean` reports it), as it keeps the `slots` - n slots
+    after them (the loop plans with every slot, used or not).
     """
     b = task.q_start.shape[0]
-    data = costs.empty_cost_data(grid, max(n, 1), 128, 1)
+    data = costs.empty_cost_data(grid, max(n, slots), 128, 1)
     data = jax.tree.map(lambda x: jnp.broadcast_to(x, (b,) + x.shape), data)
     data = data.replace(known_dist=task.known_dist)
     if n == 0:
-        return data  # one empty slot; costs.pack_sets(data, 0) drops it
+        return data
     margin = world.swept_margin(grid)
     n_try, n_walk = 256, 48
     region = task.unknown
@@ -211,7 +216,7 @@ def bench_plan(n_scenes: int, batch: int, kappas: list[int], domain: str = "pipe
     for n_k in kappas:
         data = hypotheses(grid, robot, task, true_dist, n_k, jax.random.key(n_k))
         sets = np.asarray(jnp.sum(jnp.any(data.kappa_valid, axis=-1), axis=-1))
-        data = costs.pack_sets(data.replace(z_offset=belief.z), n_k)  # as the loop does
+        data = costs.pack_sets(data.replace(z_offset=belief.z))  # as the loop does
         voxel_slots = data.kappa_idx.shape[-2]
 
         def run(sl, data=data, compact_to=8, pop=st.pop_batch):
@@ -289,7 +294,7 @@ def bench_step(batch: int, kappas: list[int], domain: str = "pipes", pop_batch: 
     rows = []
     for n_k in kappas:
         data = hypotheses(sc.grid, robot, task, true_dist, n_k, jax.random.key(n_k))
-        data = costs.pack_sets(jax.tree.map(lambda x: x[s], data), n_k)
+        data = costs.pack_sets(jax.tree.map(lambda x: x[s], data))
         rows.append({"n_kappa": n_k, "voxel_slots": data.kappa_idx.shape[-2],
                      "edge_cost_ms": 1e3 * timed(edge_cost, data, *args)})
     return write_bench(f"plan_step_{domain}", {

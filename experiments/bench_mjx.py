@@ -14,6 +14,9 @@ Files: results/bench/mjx_<what>_<device>.json, naming the device (`experiments.b
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import argparse
 import time
 

@@ -28,6 +28,7 @@ from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy.kinds import KINDS
 from blindjax.world.scenes import get_domain
 from experiments import train
+from experiments.compiling import CompileLog, autotune_level
 
 
 def _maps(b: int, shape, seed: int = 0) -> jax.Array:
@@ -71,27 +72,8 @@ def train_throughput(kind: str, shape, batch: int, repeats: int) -> float:
     return batch / dt
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--domain", default="pipes")
-    ap.add_argument("--fresh", action="store_true")
-    ap.add_argument("--batches", default="1,200")
-    ap.add_argument("--diffusion-batches", default="1,200")
-    ap.add_argument("--n-samples", type=int, default=50)
-    ap.add_argument("--steps", type=int, default=10)
-    ap.add_argument("--guidance", type=float, default=2.0)
-    ap.add_argument("--chunk", type=int, default=4)
-    ap.add_argument("--train-batch", type=int, default=32)
-    ap.add_argument("--repeats", type=int, default=5)
-    ap.add_argument("--out", default=str(ckpt.REPO_ROOT / "results" / "bench"))
-    args = ap.parse_args(argv)
-    shape = tuple(get_domain(args.domain).cabinet.unknown_shape)
-    device = jax.devices()[0].device_kind
-    record = {"device": device, "platform": jax.devices()[0].platform, "jax": jax.__version__,
-              "domain": args.domain, "grid": list(shape), "fresh_models": args.fresh,
-              "n_samples": args.n_samples, "steps": args.steps, "guidance": args.guidance,
-              "chunk": args.chunk, "cnn": {}, "diffusion": {}, "train_samples_per_s": {}}
+def _measure(args, shape, record: dict) -> None:
+    """Fill record's cnn, diffusion and train_samples_per_s timings."""
     with tempfile.TemporaryDirectory() as tmp:
         paths = (_fresh_checkpoints(Path(tmp), args.domain, shape) if args.fresh else
                  {k: ckpt.shipped_path(k, args.domain) for k in KINDS})
@@ -115,6 +97,34 @@ def main(argv=None) -> int:
                                                                args.repeats)
         print(json.dumps({"train": kind, "samples_per_s": record["train_samples_per_s"][kind]}),
               flush=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--domain", default="pipes")
+    ap.add_argument("--fresh", action="store_true")
+    ap.add_argument("--batches", default="1,200")
+    ap.add_argument("--diffusion-batches", default="1,200")
+    ap.add_argument("--n-samples", type=int, default=50)
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--guidance", type=float, default=2.0)
+    ap.add_argument("--chunk", type=int, default=4)
+    ap.add_argument("--train-batch", type=int, default=32)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--out", default=str(ckpt.REPO_ROOT / "results" / "bench"))
+    args = ap.parse_args(argv)
+    shape = tuple(get_domain(args.domain).cabinet.unknown_shape)
+    device = jax.devices()[0].device_kind
+    record = {"device": device, "platform": jax.devices()[0].platform, "jax": jax.__version__,
+              "domain": args.domain, "grid": list(shape), "fresh_models": args.fresh,
+              "n_samples": args.n_samples, "steps": args.steps, "guidance": args.guidance,
+              "chunk": args.chunk, "xla_gpu_autotune_level": autotune_level(),
+              "cnn": {}, "diffusion": {}, "train_samples_per_s": {}}
+    with CompileLog() as log:
+        _measure(args, shape, record)
+    compiles = log.summary()
+    record["compile"] = {k: compiles[k] for k in ("compile_s", "n_compiles", "wall_s")}
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     name = "".join(c if c.isalnum() else "_" for c in device).strip("_").lower()

@@ -6,6 +6,9 @@ Without --out the choices go to the cache (`experiments.scene_choice.cache_dir`)
 `results/scenes/` files are made this way, for `experiment=table1` in each domain.
 """
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import argparse
 import pathlib
 import tempfile

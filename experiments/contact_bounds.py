@@ -12,6 +12,9 @@ For each contact, with the posterior's likelihood and masks (`contact.posterior.
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import dataclasses
 
 import jax

@@ -48,6 +48,9 @@ minutes more (2026-12-18: 50 min for 12 scenes per domain).
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import dataclasses
 import json
 import re
@@ -239,7 +242,7 @@ def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, configs=N
             scenes = scene_lib.sample_seeds(d, seeds, cfg)
             task = task_of(scenes)
             belief = loop.init_belief(task)
-            res = loop.plan(task, belief, np.ones(len(seeds), bool))
+            res = loop.plan(task, belief)
             paths, n_vert = loop.paths(task, belief, res)
             found = np.asarray(res.status) == 1  # search.FOUND
             keys = jax.random.split(jax.random.key(int(seeds[0])), len(seeds))

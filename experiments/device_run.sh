@@ -9,6 +9,8 @@
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
+# Every job compiles with XLA's fast-compile default (experiments.compiling; XLA_FLAGS with an
+# autotune level of its own overrides it) and records its compile time in its compile.json.
 # Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place
 # (results.tgz, jax_cache.tgz and loose copies of the bench JSON come back in $OUT).
 # TABLE=0 (env): no Table I render at the end (calibration jobs share scenes across settings).
@@ -64,6 +66,10 @@ for st in $STAGES; do
   esac
   echo "== $st: $(($(date +%s) - t0)) s"
 done
+# Each job's compile record (compile.json) into results/bench/cold_start_<gpu>.json; the first
+# job on a fresh machine (an empty results/device/jax_cache) is the cold-start measurement.
+jobs=$(find "$SWEEP" -name compile.json -newer "$stamp" -printf '%h\n' | sort)
+[ -z "$jobs" ] || python3 -m experiments.bench_cold_start --from-job $jobs 2>&1 | tail -12
 [ "${TABLE:-1}" = 0 ] || python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
 kill "$copier" 2>/dev/null
 fresh

@@ -51,6 +51,7 @@ for j in "$tmp"/results/device/sweep/*/; do
   mkdir -p "results/tables/table1_sweep/$n"
   cp "$j/trials.parquet" "$j/store_meta.json" "results/tables/table1_sweep/$n/"
   [ -f "$j/.hydra/config.yaml" ] && cp "$j/.hydra/config.yaml" "results/tables/table1_sweep/$n/config.yaml"
+  [ -f "$j/compile.json" ] && cp "$j/compile.json" "results/tables/table1_sweep/$n/"
   echo "sweep job $n -> results/tables/table1_sweep/$n"
 done
 if [ -f "$tmp/results/device/sweep_wall.txt" ]; then

@@ -17,6 +17,9 @@ compiles unless the persistent cache has it).
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import dataclasses
 import json
 import time

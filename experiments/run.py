@@ -17,6 +17,9 @@ code is 3 for a fault, 128 + the signal for an interrupt, 1 for a refused pre-fl
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import dataclasses
 import hashlib
 import json
@@ -41,6 +44,7 @@ from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.world import scenes as scene_lib
+from experiments.compiling import CompileLog, autotune_level
 from experiments.config import (
     CONFIG_DIR,
     ConfigFileError,
@@ -56,6 +60,7 @@ from experiments.store import TrialStore
 MAX_ATTEMPTS = 20  # candidate scenes tried per scene index before giving up
 SOLVABLE_STEPS = 400  # search steps allowed to prove a scene solvable (deterministic budget)
 HARDWARE_RECORD = "hardware.json"  # a real scene's job: the log's path, pre-flight and fault
+COMPILE_RECORD = "compile.json"  # where the job's last run spent its compile time
 FAULT_EXIT = 3
 
 
@@ -127,8 +132,7 @@ class Job:
         b = task.q_start.shape[0]
         task, _ = self.loop.place(task)
         belief = self.loop.init_belief(task)
-        res = self.loop.plan(task, belief, np.ones(belief.z.shape[0], bool),
-                             max_steps=SOLVABLE_STEPS, timeout_s=1e6)
+        res = self.loop.plan(task, belief, max_steps=SOLVABLE_STEPS, timeout_s=1e6)
         return (np.asarray(res.status) == search.FOUND)[:b]
 
     def task(self, scenes) -> Task:
@@ -154,7 +158,7 @@ class Job:
             last = padded, scene_lib.sample_seeds(
                 self.spec.domain, np.asarray(padded, np.uint32), self.spec.domain_config)
             ok = self._solvable(last[1])
-            for (i, a), seed, good in zip(cands, seeds, ok):
+            for (i, _a), seed, good in zip(cands, seeds, ok):
                 if good and i not in found:  # candidates are in attempt order
                     found[i] = seed
             for i in list(attempt):
@@ -255,39 +259,18 @@ class Job:
 
 def run_job(spec: RunSpec, progress: bool = True):
     """Run (or resume) one job; returns the job's full trial table. A real scene's trial that
-    ended on a fault or interrupt is stored, then its exception raised."""
+    ended on a fault or interrupt is stored, then its exception raised. The job directory's
+    compile.json says where this run's compile time went (`experiments.compiling.CompileLog`)
+    and how long it waited for its first plan (`first_plan_s`)."""
     store = TrialStore(spec.output_dir, meta=resume_key(spec))
     done = store.done_indices()
     todo = [i for i in range(spec.n_scenes) if i not in done]
     if todo:
-        job = Job(spec)
-        ended = None
-        try:
-            job.connect()
-            _write_record(spec, job)
-            label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
-            with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
-                      unit="scene", disable=not progress) as bar:
-                report = lambda it, st: bar.set_postfix(  # noqa: E731
-                    iteration=it + 1, active=st["active"], plan_s=f"{st['plan_s']:.2f}",
-                    plan_failed=st["plan_failed"])
-                batch_size = 1 if spec.scene is not None else spec.batch_size
-                for k in range(0, len(todo), batch_size):
-                    batch = todo[k:k + batch_size]
-                    if spec.scene is not None:
-                        rows, ended = job.run_hardware_trial(batch[0], progress=report)
-                    else:
-                        rows = job.run_batch(batch, progress=report)
-                    store.append(rows)
-                    bar.update(len(batch))
-                    if ended is not None:
-                        raise ended
-        except BaseException as err:
-            ended = err
-            raise
-        finally:
-            getattr(job.executor, "close", lambda: None)()  # a real arm's connection
-            _write_record(spec, job, ended)
+        with CompileLog() as log:
+            try:
+                _run_todo(spec, store, todo, progress, log)
+            finally:
+                _write_compile_record(spec, log, len(todo))
     table = store.read()
     ok = np.asarray(table.column("success").to_pylist(), bool)
     print(f"{spec.domain} {spec.planner.name}+{spec.predictor.name}: "
@@ -295,12 +278,56 @@ def run_job(spec: RunSpec, progress: bool = True):
     return table
 
 
+def _run_todo(spec: RunSpec, store: TrialStore, todo: list[int], progress: bool,
+              log: CompileLog):
+    job = Job(spec)
+    ended = None
+    try:
+        job.connect()
+        _write_record(spec, job)
+        label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
+        with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
+                  unit="scene", disable=not progress) as bar:
+            def report(it, st):
+                log.mark("first_plan_s")  # the first iteration's plan has returned
+                bar.set_postfix(iteration=it + 1, active=st["active"],
+                                plan_s=f"{st['plan_s']:.2f}", plan_failed=st["plan_failed"])
+            batch_size = 1 if spec.scene is not None else spec.batch_size
+            for k in range(0, len(todo), batch_size):
+                batch = todo[k:k + batch_size]
+                if spec.scene is not None:
+                    rows, ended = job.run_hardware_trial(batch[0], progress=report)
+                else:
+                    rows = job.run_batch(batch, progress=report)
+                store.append(rows)
+                bar.update(len(batch))
+                if ended is not None:
+                    raise ended
+    except BaseException as err:
+        ended = err
+        raise
+    finally:
+        getattr(job.executor, "close", lambda: None)()  # a real arm's connection
+        _write_record(spec, job, ended)
+
+
+def _write_compile_record(spec: RunSpec, log: CompileLog, n_trials: int):
+    device = jax.local_devices()[0]
+    record = {"device": device.device_kind, "platform": device.platform,
+              "jax": jax.__version__, "xla_gpu_autotune_level": autotune_level(),
+              "trials_run": n_trials, "batch_size": spec.batch_size, **log.summary()}
+    _write_json(pathlib.Path(spec.output_dir) / COMPILE_RECORD, record)
+
+
 def _write_record(spec: RunSpec, job: Job, ended: BaseException | None = None):
     """The job directory's hardware.json (a real arm's backend only)."""
     record = job.hardware_record(ended)
     if record is None:
         return
-    path = pathlib.Path(spec.output_dir) / HARDWARE_RECORD
+    _write_json(pathlib.Path(spec.output_dir) / HARDWARE_RECORD, record)
+
+
+def _write_json(path: pathlib.Path, record: dict):
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     tmp.write_text(json.dumps(record, indent=2, default=str) + "\n")

@@ -34,6 +34,9 @@ Per scene:
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import dataclasses
 import json
 import re

@@ -9,6 +9,9 @@ compares every trial column but the timing ones. Writes results/bench/shard_chec
 
 from __future__ import annotations
 
+import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+
+# isort: split
 import argparse
 
 import jax

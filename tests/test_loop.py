@@ -17,6 +17,7 @@ from blindjax.planning.lattice import action_delta
 from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
 from blindjax.stages import PLANNERS
+from experiments.compiling import CompileLog
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))
@@ -85,12 +86,18 @@ def sub(task, idx):
 
 
 @pytest.fixture(scope="module")
-def chs_run_progress(task):
-    """(metrics, belief, progress calls) of CHS on the three scenes."""
+def chs_run_compiles(task):
+    """(metrics, belief, progress calls) of CHS on the three scenes, and the compile log."""
     calls = []
-    m, belief = make_loop("chs").run(*task, np.array([7, 8, 9]), return_belief=True,
-                                     progress=lambda it, st: calls.append((it, dict(st))))
-    return m, belief, calls
+    with CompileLog() as log:
+        m, belief = make_loop("chs").run(*task, np.array([7, 8, 9]), return_belief=True,
+                                         progress=lambda it, st: calls.append((it, dict(st))))
+    return (m, belief, calls), log.summary()
+
+
+@pytest.fixture(scope="module")
+def chs_run_progress(chs_run_compiles):
+    return chs_run_compiles[0]
 
 
 @pytest.fixture(scope="module")
@@ -115,6 +122,14 @@ def test_outcomes_and_bookkeeping(chs_run):
     assert np.all(m["pred_s"] >= 0)
     # the localizer's time goes only to scenes with a contact (scene 1 had none)
     assert m["contact_s"][0] > 0 and m["contact_s"][1] == 0
+
+
+def test_a_trials_plans_compile_once_whatever_its_hypothesis_sets(chs_run_compiles):
+    """Every plan of a batch has one shape: the search compiles once for the whole trial,
+    however many hypothesis sets the contacts add (it compiled once per power of two)."""
+    (m, _, calls), compiles = chs_run_compiles
+    assert m["num_contacts"][0] >= 1 and len(calls) >= 2
+    assert compiles["functions"]["_run_chunk_split"]["n"] == 1, compiles["functions"]
 
 
 def test_batch_of_one_gives_the_same_outcome(task, chs_run):

@@ -86,26 +86,43 @@ def chs_validity(counts, sizes, exact):
     """P(v(e) = 1 | κ) = Π_i (1 - |S(e) ∩ κ_i| / |κ_i|) over (..., H); empty sets are ignored.
 
     A subsampled set (exact False) is capped below 1 so that it never proves invalidity alone.
+    The product is taken in slot order, one factor at a time, so that unused (empty) slots, whose
+    factor is exactly 1, leave it bit for bit unchanged on any backend.
     """
     sizes = jnp.asarray(sizes, jnp.float32)
     frac = jnp.where(sizes > 0, counts / jnp.maximum(sizes, 1.0), 0.0)
     frac = jnp.where(exact, frac, jnp.minimum(frac, 1.0 - 1.0 / jnp.maximum(sizes + 1.0, 2.0)))
-    return jnp.prod(1.0 - frac, axis=-1)
+    p = jnp.ones(frac.shape[:-1], jnp.float32)
+    for h in range(frac.shape[-1]):
+        p = p * (1.0 - frac[..., h])
+    return p
+
+
+FLAT_BLOCK = 256  # voxels of the flat list tested per round of `kappa_counts`
 
 
 def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid, n_near: int,
-                 flat_idx=None, flat_set=None):
+                 flat_idx=None, flat_set=None, block: int = FLAT_BLOCK):
     """|κ_h ∩ voxels(spheres)| for each edge and hypothesis: (M, H) int32.
 
     spheres: (M, N, 4) sphere samples of each edge; kappa_idx (H, K, 3), kappa_valid (H, K);
-    flat_idx, flat_set: the same voxels as one list (`flatten_sets`; made here when None).
+    flat_idx, flat_set: the same voxels as one list, the valid ones first (`flatten_sets`; made
+    here when None).
     Each edge keeps the n_near samples closest to any set's bounding box (one selection shared by
     all sets) and tests them against every listed voxel (the world module's voxelization rule,
     exactly); a one-hot product sums the hits per set. When more than n_near samples reach some
     box the result is a lower bound of the count, so P(valid) is never under-estimated to 0.
+
+    Shapes do not depend on how many sets or voxels are in use, so one compilation serves every
+    plan of a trial: the boxes are visited up to the last non-empty slot and the flat list in
+    rounds of `block` voxels up to its last valid one (loops with traced bounds; under vmap they
+    run to the batch's largest bound, the other lanes' rounds adding nothing).
     """
     if flat_idx is None:
         flat_idx, flat_set = flatten_sets(kappa_idx, kappa_valid)
+    n_sets = kappa_idx.shape[0]
+    if n_sets == 0 or flat_idx.shape[0] == 0:  # no slots at all: nothing to count
+        return jnp.zeros(spheres.shape[:1] + (n_sets,), jnp.int32)
     c, r = spheres[..., :3], spheres[..., 3]
     g = grid.world_to_index(c)
     reach = (r + jnp.linalg.norm(c - grid.index_to_world(g), axis=-1) + margin) / grid.voxel_size
@@ -113,23 +130,41 @@ def kappa_counts(grid: VoxelGrid, spheres, margin: float, kappa_idx, kappa_valid
     big = jnp.int32(1 << 20)
     lo = jnp.min(jnp.where(kappa_valid[..., None], kappa_idx, big), axis=1)  # (H, 3)
     hi = jnp.max(jnp.where(kappa_valid[..., None], kappa_idx, -big), axis=1)
-    score = jnp.full(reach.shape, jnp.inf)  # squared gap to the nearest box minus reach^2
-    for h in range(kappa_idx.shape[0]):
+    nonempty = jnp.any(kappa_valid, axis=-1)
+    used = jnp.max(jnp.where(nonempty, jnp.arange(1, n_sets + 1), 0), initial=0)
+
+    def nearer(h, score):  # squared gap to the nearest box minus reach^2
         gap = jnp.maximum(jnp.maximum(lo[h] - g, g - hi[h]), 0)
-        score = jnp.minimum(score, jnp.sum(gap * gap, axis=-1).astype(jnp.float32) - reach2)
+        term = jnp.sum(gap * gap, axis=-1).astype(jnp.float32) - reach2
+        return jnp.minimum(score, jnp.where(nonempty[h], term, jnp.inf))
+
+    score = jax.lax.fori_loop(0, used, nearer, jnp.full(reach.shape, jnp.inf))
     neg, sel = jax.lax.top_k(-score, min(n_near, spheres.shape[-2]))
     gs = jnp.take_along_axis(g, sel[..., None], axis=-2)  # (M, n, 3)
     rs = jnp.where(-neg <= 0.0, jnp.take_along_axis(reach2, sel, axis=-1), -1.0)
-    # One sample at a time in exact int32 arithmetic: the (M, P) test fuses, where a
-    # (M, P, n, 3) difference array would be built in memory (7x slower on a CPU).
-    inside = jnp.zeros((g.shape[0], flat_idx.shape[0]), bool)
-    for k in range(sel.shape[-1]):
-        d = flat_idx[None] - gs[:, None, k, :]
-        inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
-    inside &= (flat_set >= 0) & grid.contains(flat_idx)
-    member = flat_set[:, None] == jnp.arange(kappa_idx.shape[0])  # (P, H)
-    counts = jnp.dot(inside.astype(jnp.float32), member.astype(jnp.float32),
-                     precision=jax.lax.Precision.HIGHEST)  # sums of 0/1: exact in float32
+
+    size = -(-flat_idx.shape[0] // block) * block
+    pad = size - flat_idx.shape[0]
+    flat_idx = jnp.concatenate([flat_idx, jnp.zeros((pad, 3), flat_idx.dtype)])
+    flat_set = jnp.concatenate([flat_set, jnp.full((pad,), -1, flat_set.dtype)])
+    n_rounds = (jnp.sum(flat_set >= 0) + block - 1) // block
+
+    def count_round(i, counts):
+        idx = jax.lax.dynamic_slice_in_dim(flat_idx, i * block, block)
+        st = jax.lax.dynamic_slice_in_dim(flat_set, i * block, block)
+        # One sample at a time in exact int32 arithmetic: the (M, block) test fuses, where a
+        # (M, block, n, 3) difference array would be built in memory (7x slower on a CPU).
+        inside = jnp.zeros((g.shape[0], block), bool)
+        for k in range(sel.shape[-1]):
+            d = idx[None] - gs[:, None, k, :]
+            inside |= jnp.sum(d * d, axis=-1).astype(jnp.float32) <= rs[:, None, k]
+        inside &= (st >= 0) & grid.contains(idx)
+        member = st[:, None] == jnp.arange(n_sets)  # (block, H)
+        return counts + jnp.dot(inside.astype(jnp.float32), member.astype(jnp.float32),
+                                precision=jax.lax.Precision.HIGHEST)  # sums of 0/1: exact
+
+    counts = jax.lax.fori_loop(0, n_rounds, count_round,
+                               jnp.zeros((g.shape[0], n_sets), jnp.float32))
     return counts.astype(jnp.int32)
 
 

@@ -249,27 +249,21 @@ def subtract_free(data: CostData, free) -> CostData:
     return data.replace(kappa_valid=data.kappa_valid & ~is_free)
 
 
-def pack_sets(data: CostData, n_sets: int) -> CostData:
-    """Keep the first n_sets hypothesis slots, each set's valid voxels moved to the front, trim
-    the voxel axis to the largest set and list all sets' voxels in `flat_idx`/`flat_set`, each
-    rounded up to a power of two (few shapes compile). Counts are unchanged: dropped slots are
-    invalid.
+def pack_sets(data: CostData, n_sets: int | None = None) -> CostData:
+    """Each set's valid voxels moved to the front and all sets' voxels listed in
+    `flat_idx`/`flat_set` (the valid ones first), for `chs.kappa_counts`. n_sets: keep only the
+    first n_sets slots (None: all of them, the loop's choice: the shapes, and so the compiled
+    plan, then stay the same from the first plan of a trial to its last). Counts are unchanged:
+    empty slots count nothing.
     """
+    n_sets = data.kappa_valid.shape[-2] if n_sets is None else n_sets
     valid = data.kappa_valid[..., :n_sets, :]
     order = jnp.argsort(~valid, axis=-1, stable=True)
     idx = jnp.take_along_axis(data.kappa_idx[..., :n_sets, :, :], order[..., None], axis=-2)
     valid = jnp.take_along_axis(valid, order, axis=-1)
-    sizes = jnp.sum(valid, axis=-1)
-    k = _pow2_at_least(int(jnp.max(sizes, initial=0)), valid.shape[-1])
-    p = _pow2_at_least(int(jnp.max(jnp.sum(sizes, axis=-1), initial=0)), n_sets * k)
-    idx, valid = idx[..., :k, :], valid[..., :k]
-    flat_idx, flat_set = flatten_sets(idx, valid, p)
+    flat_idx, flat_set = flatten_sets(idx, valid)
     return data.replace(kappa_idx=idx, kappa_valid=valid, kappa_exact=data.kappa_exact[..., :n_sets],
                         flat_idx=flat_idx, flat_set=flat_set)
-
-
-def _pow2_at_least(n: int, cap: int) -> int:
-    return min(1 << max(n - 1, 0).bit_length(), cap)
 
 
 def make_heuristic(resolution):

@@ -22,8 +22,13 @@ from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
 from experiments.app import compose
 from experiments.config import CONTACT_EVAL_KEYS
-from experiments.contact_bounds import (BOUNDS, REACH, bound_errors, refinement_reach,
-                                        summarize_bounds)
+from experiments.contact_bounds import (
+    BOUNDS,
+    REACH,
+    bound_errors,
+    refinement_reach,
+    summarize_bounds,
+)
 
 ROBOT = R.ur10e()
 

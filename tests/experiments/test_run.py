@@ -1,6 +1,7 @@
 """The Hydra runner end to end on the fast `empty` domain: rows, resume, determinism, errors."""
 
 import dataclasses
+import json
 import os
 import signal
 import subprocess
@@ -50,6 +51,19 @@ def test_a_job_writes_one_row_per_scene(first_run):
         assert r["total_s"] == pytest.approx(r["plan_s"] + r["exec_s"] + r["pred_s"])
         assert r["plan_wall_s"] >= r["plan_s"] > 0
     assert len({r["scene_seed"] for r in got}) == 3
+
+
+def test_a_job_records_where_its_compile_time_went(first_run):
+    """compile.json: the first plan's wait and XLA's seconds, and what the cold-start bench
+    makes of it (two batch shapes here, 2 + 1 scenes: two compiles of the search)."""
+    from experiments import bench_cold_start
+
+    record = json.loads((first_run / R.COMPILE_RECORD).read_text())
+    assert 0 < record["first_plan_s"] <= record["wall_s"]
+    assert record["compile_s"] > 0 and record["trials_run"] == 3 and record["platform"] == "cpu"
+    key, entry = bench_cold_start.entry_of(first_run)
+    assert key == "empty/chs+none n=3"
+    assert entry["search_variants"] == 2 and entry["search_compile_s"] > 0
 
 
 def test_rerun_skips_finished_trials_and_results_are_deterministic(first_run, tmp_path):

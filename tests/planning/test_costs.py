@@ -58,29 +58,59 @@ def test_kappa_counts_equal_the_world_swept_count():
     assert np.all(few <= ours) and np.any(few < ours)
 
 
-def test_pack_sets_keeps_the_counts_and_trims_to_a_power_of_two():
+def test_pack_sets_keeps_the_counts_and_lists_the_valid_voxels_first():
     rng = np.random.default_rng(5)
     data = costs.empty_cost_data(GRID, 4, 64, 1)
     idx = rng.integers(0, 40, (4, 64, 3)).astype(np.int32)
     valid = rng.random((4, 64)) < 0.2  # holes, as subtract_free leaves them
-    valid[3] = False
+    valid[1] = False  # an emptied set between used ones
     data = data.replace(kappa_idx=jnp.asarray(idx), kappa_valid=jnp.asarray(valid))
-    packed = costs.pack_sets(data, 3)
-    k = packed.kappa_idx.shape[-2]
-    largest = valid[:3].sum(axis=1).max()
-    assert k >= largest and k < 2 * largest and k & (k - 1) == 0
-    assert packed.kappa_idx.shape == (3, k, 3) and packed.kappa_exact.shape == (3,)
-    for h in range(3):
-        assert np.all(np.asarray(packed.kappa_valid[h]) == (np.arange(k) < valid[h].sum()))
+    packed = costs.pack_sets(data)
+    assert packed.kappa_idx.shape == (4, 64, 3) and packed.kappa_exact.shape == (4,)
+    for h in range(4):
+        assert np.all(np.asarray(packed.kappa_valid[h]) == (np.arange(64) < valid[h].sum()))
         got = {tuple(v) for v in np.asarray(packed.kappa_idx[h])[np.asarray(packed.kappa_valid[h])]}
         assert got == {tuple(v) for v in idx[h][valid[h]]}
+    flat_set = np.asarray(packed.flat_set)
+    n = int(valid.sum())
+    assert np.all(flat_set[:n] >= 0) and np.all(flat_set[n:] == -1)
+    assert np.array_equal(np.bincount(flat_set[:n], minlength=4), valid.sum(axis=1))
     q0, q1, _ = random_edges(rng, 16)
     spheres = R.link_spheres(ROBOT, q1)
     margin = W.swept_margin(GRID)
-    before = chs.kappa_counts(GRID, spheres, margin, data.kappa_idx[:3], data.kappa_valid[:3], 99)
-    after = chs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99)
+    before = chs.kappa_counts(GRID, spheres, margin, data.kappa_idx, data.kappa_valid, 99)
+    after = chs.kappa_counts(GRID, spheres, margin, packed.kappa_idx, packed.kappa_valid, 99,
+                             packed.flat_idx, packed.flat_set)
     np.testing.assert_array_equal(np.asarray(before), np.asarray(after))
-    assert costs.pack_sets(data, 0).kappa_idx.shape == (0, 1, 3)
+    assert costs.pack_sets(data, 2).kappa_idx.shape == (2, 64, 3)
+
+
+def test_kappa_counts_do_not_depend_on_empty_slots_or_the_round_size():
+    """The loop plans with every slot: empty ones (unused, or emptied by free space) count
+    nothing and do not move the nearest-sample selection; the flat list's rounds do not
+    change a count."""
+    rng = np.random.default_rng(7)
+    q0, q1, _ = random_edges(rng, 32)
+    t = np.array([0.5, 1.0], np.float32)[:, None]
+    spheres = R.link_spheres(ROBOT, (1 - t) * q0[:, None] + t * q1[:, None]).reshape(32, -1, 4)
+    margin = W.swept_margin(GRID)
+    sets = [np.argwhere(rng.random(GRID.shape) < 0.004)[:100] for _ in range(3)]
+    kappa = np.stack([np.resize(s, (128, 3)) for s in sets]).astype(np.int32)
+    valid = np.zeros((3, 128), bool)
+    for h, s in enumerate(sets):
+        valid[h, :len(s)] = True
+    want = np.asarray(chs.kappa_counts(GRID, spheres, margin, kappa, valid, n_near=16))
+    assert want.sum() > 0
+    # the same sets in slots 0, 2, 5 of 8, the other slots empty (with stale voxels)
+    slots = [0, 2, 5]
+    big_idx = rng.integers(0, 40, (8, 128, 3)).astype(np.int32)
+    big_valid = np.zeros((8, 128), bool)
+    big_idx[slots], big_valid[slots] = kappa, valid
+    for block in (8, 256):
+        got = np.asarray(chs.kappa_counts(GRID, spheres, margin, big_idx, big_valid, n_near=16,
+                                          block=block))
+        np.testing.assert_array_equal(got[:, slots], want)
+        assert np.all(np.delete(got, slots, axis=1) == 0)
 
 
 def test_chs_validity_is_the_product_formula():

@@ -8,7 +8,8 @@
 # of its batch), and its compile.json with that job's. Then the predictor benchmark both ways
 # (CNN B = 1 and 200, diffusion B = 1, training throughput) into results/device/autotune/at4
 # and at0. No persistent compilation cache: every compile is paid, as on a cold machine.
-# Everything comes back in $OUT/autotune.tgz (written after every stage).
+# Everything comes back in $OUT/autotune.tgz (written after every stage). A CPU dry run:
+# SKIP_WHEELS=1 AT_SCENES=2 PRED_EXTRA="--n-samples 2 --batches 1" (smaller, same commands).
 set -uo pipefail
 DEADLINE=${1:-300}
 shift || true
@@ -29,13 +30,14 @@ run() {  # NAME CAP_S COMMAND...
 for job in $JOBS; do
   d=${job%%/*}; p=${job#*/}
   run "$job autotune 4" 240 env XLA_FLAGS=--xla_gpu_autotune_level=4 python3 -m experiments.run \
-    experiment=table1 hydra.mode=RUN domain="$d" planner="$p" n_scenes=8 batch_size=8 \
+    experiment=table1 hydra.mode=RUN domain="$d" planner="$p" n_scenes="${AT_SCENES:-8}" \
+    batch_size="${AT_SCENES:-8}" \
     hydra.run.dir="$AT/$d-$p" hydra/job_logging=disabled
 done
 for level in 4 0; do
   run "predictors autotune $level" 150 env XLA_FLAGS=--xla_gpu_autotune_level=$level \
     python3 -m experiments.bench_predictors --batches 1,200 --diffusion-batches 1 --repeats 3 \
-    --out "$AT/at$level"
+    --out "$AT/at$level" ${PRED_EXTRA:-}
 done
 pack
 ls -la "$OUT"

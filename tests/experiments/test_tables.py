@@ -297,7 +297,7 @@ NEW_META = {
     "contact": {"name": "oracle", "config": {"noise_m": 0.03}},
     "predictor": {"name": "none", "config": {}},
 }
-# ... and in the older, flatter layout of results/tables/table1_sweep (no contact section, no
+# ... and in the older, flatter layout of results/tables/table1_v1/sweep (no contact section, no
 # compact_to, contact_mark, first_link, timing, cmax_metric or cmax_cost).
 OLD_META = {
     "seed": 0, "domain": {"name": "shelf"}, "loop": {"max_iters": 20, "plan_timeout_s": 5.0},

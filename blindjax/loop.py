@@ -12,7 +12,10 @@ limit passes, or planning fails. The stages come in from outside, each selected 
 (all registered by name in `blindjax.stages`).
 
 This module composes them and keeps the per-scene bookkeeping; it reads what a robot can
-observe (`Execution` without its `truth`) and the contact estimate, never the true world.
+observe (`Execution` without its `truth`) and the contact estimate, never the true world. One
+exception, explicit: a predictor that declares `needs_truth` (`predictor=truth`, a bound for
+diagnosis, `blindjax.occupancy.truth`) is handed the scenes' truth (`run(..., truth=...)`) and
+each execution's true contact point; nothing else reads them.
 Finished scenes are masked: they keep their state and stop accruing time.
 """
 
@@ -191,6 +194,7 @@ class Loop:
         predictor = NoPredictor() if predictor is None else predictor
         self.planner, self.executor, self.localizer = planner, executor, localizer
         self.predictor = predictor
+        self.needs_truth = bool(getattr(predictor, "needs_truth", False))
         self.mesh = mesh
         self.offset, self.shape = tuple(unknown_offset), tuple(unknown_shape)
         res = config.resolution or default_resolution(robot, grid)
@@ -232,15 +236,16 @@ class Loop:
         pred = reimpose_known(pred, self._crop(free), self._crop(contact))
         return w.at[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz].set(pred)
 
-    def predict(self, belief: Belief, unknown, keys) -> Belief:
+    def predict(self, belief: Belief, unknown, keys, truth=None) -> Belief:
         """Ŵ = predictor(partial map) inside the unknown region, known voxels re-imposed.
+        truth: the truth a `needs_truth` predictor reads (None for every other).
 
         Raises ValueError when the predictor returns the wrong shape, NaN or values outside
         [0, 1] (checked on the host: one small reduction per call).
         """
         w = self._partial(belief.free, belief.contact, unknown)
         crop = self._crop(w)
-        pred = self.predictor(crop, keys)
+        pred = self.predictor(crop, keys, truth) if self.needs_truth else self.predictor(crop, keys)
         check_prediction(self.predictor.name, pred, crop.shape)
         return belief.replace(estimate=self._reimpose(w, pred, belief.free, belief.contact))
 
@@ -329,20 +334,30 @@ class Loop:
 
     # -- the loop -------------------------------------------------------------------------
     def run(self, task: Task, world, seeds: np.ndarray,
-            progress: Callable[[int, dict], None] | None = None, return_belief: bool = False):
+            progress: Callable[[int, dict], None] | None = None, return_belief: bool = False,
+            truth=None):
         """Run the loop on B scenes; returns a dict of per-scene metric arrays (numpy), and the
         final Belief too when return_belief is set.
 
         world: the executor's view of the same B scenes (`executor.world_of(scenes)`).
+        truth: what a predictor that `needs_truth` reads (`predictor.truth_of(scenes)`); it is
+        required for such a predictor and refused for any other.
         progress(iteration, stats) is called after every iteration; stats: `active` (scenes
         that entered it), `plan_s` (the batched plan's wall time), `plan_failed` (scenes whose
         search timed out, filled its table or proved no path) and `iter_s` (its wall time).
         """
+        if self.needs_truth != (truth is not None):
+            raise ValueError(
+                f"predictor={self.predictor.name} reads the scenes' truth: pass "
+                "truth=predictor.truth_of(scenes)" if self.needs_truth else
+                f"truth= is only for a predictor that needs it, not {self.predictor.name!r}")
         b_in = task.q_start.shape[0]
         task, world = self.place(task, world)
         b = task.q_start.shape[0]
+        if truth is not None and self.mesh is not None:
+            truth = shard_scenes(_pad_scenes(truth, b), self.mesh)
         seeds = np.concatenate([seeds, np.repeat(seeds[-1:], b - b_in)])
-        m, belief = self._run(task, world, seeds, progress)
+        m, belief = self._run(task, world, seeds, progress, truth)
         m = {k: v[:b_in] for k, v in m.items()}
         belief = jax.tree.map(lambda x: x[:b_in], belief)
         return (m, belief) if return_belief else m
@@ -364,7 +379,7 @@ class Loop:
         jax.block_until_ready(est.point)
         return est
 
-    def _run(self, task: Task, world, seeds: np.ndarray, progress):
+    def _run(self, task: Task, world, seeds: np.ndarray, progress, truth=None):
         cfg = self.config
         b = task.q_start.shape[0]
         belief = self.init_belief(task)
@@ -394,7 +409,7 @@ class Loop:
 
         # Compile the predict and localize stages outside the clock (as search.plan does for
         # the search): pure calls on the initial belief and the snap execution, results dropped.
-        jax.block_until_ready(self.predict(belief, unknown, keys).estimate)
+        jax.block_until_ready(self.predict(belief, unknown, keys, truth).estimate)
         self._localize(ex, belief.free, snap_keys)
         for it in range(cfg.max_iters):
             if not active.any():
@@ -403,7 +418,7 @@ class Loop:
             n_active = int(active.sum())
             it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
             pred_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(it_keys, 1)
-            belief = self.predict(belief, unknown, pred_keys)
+            belief = self.predict(belief, unknown, pred_keys, truth)
             jax.block_until_ready(belief.estimate)
             m["pred_s"][active] += (time.perf_counter() - t) / n_active
             t = time.perf_counter()
@@ -433,6 +448,8 @@ class Loop:
             m["path_length"][found] += np.asarray(ex.path_length)[found]
             contact = np.asarray(ex.contact) & found
             m["num_contacts"][contact] += 1
+            if truth is not None:  # the bound's own bookkeeping: which objects were touched
+                truth = self.predictor.observe(truth, jnp.asarray(contact), ex.truth.contact_point)
             t = time.perf_counter()
             est = self._localize(ex, belief.free, it_keys)
             if contact.any():  # the paper's Contact Est. (s): the localizer's time per contact

@@ -26,6 +26,7 @@ from blindjax.occupancy import (
     NoPredictor,
     NoPredictorConfig,
 )
+from blindjax.occupancy.truth import TruthConfig, TruthPredictor
 from blindjax.planning.chs import CHS, CHSConfig
 from blindjax.planning.cmax import CMAX, CMAXConfig
 from blindjax.planning.freespace import FreeSpace, FreeSpaceConfig
@@ -68,5 +69,7 @@ PREDICTORS.register("cnn", CNNPredictor, CNNConfig,
                     "the paper's 3D U-Net with deformable sampling (shipped checkpoint)")
 PREDICTORS.register("diffusion", DiffusionPredictor, DiffusionPredictorConfig,
                     "guided DPM-Solver++(2M) with RePaint re-imposition, mean of n_samples")
+PREDICTORS.register("truth", TruthPredictor, TruthConfig,
+                    "diagnosis only, a bound: the scenes' true occupancy (touched objects or all)")
 
 __all__ = ["BACKENDS", "LOCALIZERS", "PLANNERS", "PREDICTORS"]

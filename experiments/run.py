@@ -235,8 +235,10 @@ class Job:
         t0 = time.perf_counter()
         seeds, scenes = self.scenes_for(indices)
         tqdm.write(f"{len(indices)} solvable scenes chosen in {time.perf_counter() - t0:.1f} s")
+        predictor = self.loop.predictor
+        truth = predictor.truth_of(scenes) if self.loop.needs_truth else None  # a bound's input
         m = self.loop.run(self.task(scenes), self.executor.world_of(scenes), np.asarray(seeds),
-                          progress=progress)
+                          progress=progress, truth=truth)
         return self._rows(indices, seeds, m, time.perf_counter() - t0)
 
     def _rows(self, indices, seeds, m, wall) -> list[dict]:
@@ -252,7 +254,8 @@ class Job:
                 path_length=float(m["path_length"][j]),
                 expansions=int(m["expansions"][j]), failure=str(m["failure"][j]),
                 scene_seed=int(seeds[j]), scene_index=int(i), domain=s.domain,
-                planner=s.planner.name, predictor=s.predictor.name, backend=s.backend.name,
+                planner=s.planner.name, predictor=self.loop.predictor.name,
+                backend=s.backend.name,
                 batch_wall_s=wall, n_devices=1 if self.mesh is None else self.mesh.devices.size))
         return rows
 
@@ -338,10 +341,32 @@ EXPECTED = (HardwareFault, PathRefused, PreflightRefused, SceneError, Connection
 """Errors a user of a real arm meets: said in one line, without a traceback."""
 
 
+BOUND_PREDICTORS = ("truth",)
+"""Predictors that read the truth (bounds for diagnosis): `experiment=table1` runs them only
+when the command line names them."""
+
+
+def refuse_unnamed_bound(predictor: str, experiment: str | None, argv: list[str]) -> None:
+    """ConfigError when `experiment=table1` would run a bound that no `predictor=` override of
+    the command line names (a glob, an edited sweep or a preset cannot bring one in)."""
+    if predictor not in BOUND_PREDICTORS or experiment != "table1":
+        return
+    for arg in argv:
+        key, _, value = arg.partition("=")
+        if key.lstrip("+~") == "predictor" and predictor in value.split(","):
+            return
+    raise ConfigError("predictor", predictor,
+                      f"named on the command line (predictor={predictor}) to run in "
+                      "experiment=table1: it reads the true occupancy, a bound for diagnosis, "
+                      "not one of the paper's methods")
+
+
 @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
 def main(cfg: DictConfig) -> None:
     multirun = HydraConfig.get().mode == RunMode.MULTIRUN
     try:
+        refuse_unnamed_bound(cfg.predictor.name, HydraConfig.get().runtime.choices.get(
+            "experiment"), sys.argv[1:])
         run_job(to_spec(cfg))
     except KeyboardInterrupt as err:  # SIGINT or SIGTERM during a real trial, or Ctrl-C
         stop = getattr(err, "stop", "")

@@ -107,7 +107,9 @@ CAPTION = (
 PAPER_NOTE = "Values in parentheses are the paper's (200 scenes per domain)."
 
 _PLANNER_LABEL = {"chs": "CHS", "cmax": "CMAX", "wunknown": "Ŵ", "freespace": "Free space"}
-_PREDICTOR_LABEL = {"cnn": " + CNN", "diffusion": " + Diffusion"}
+_PREDICTOR_LABEL = {"cnn": " + CNN", "diffusion": " + Diffusion",
+                    "truth-interacted": " + true occupancy of the touched objects (bound)",
+                    "truth-all": " + true occupancy of every object (bound)"}
 
 
 def label(planner: str, predictor: str) -> str:
@@ -135,6 +137,7 @@ class Cell:
     pred: float
     total: float
     contact: float = math.nan  # mean contact_s; NaN for tables written before it existed
+    exp_per_plan: float = math.nan  # expansions over plan calls (all trials' sums); NaN: none
 
 
 # --------------------------------------------------------------------------------------------
@@ -212,6 +215,8 @@ def summarize(table: pa.Table, backend: str | None = None,
     keys = {c: np.asarray(table.column(c).to_pylist()) for c in ("planner", "predictor", "domain")}
     values = {m: np.asarray(table.column(c).to_pylist(), dtype=np.float64)  # null -> NaN
               for m, c in column_of.items()}
+    expansions = (np.asarray(table.column("expansions").to_pylist(), dtype=np.float64)
+                  if "expansions" in table.column_names else np.full(table.num_rows, np.nan))
     cells = {}
     for key in sorted(set(zip(keys["planner"], keys["predictor"], keys["domain"]))):
         sel = ((keys["planner"] == key[0]) & (keys["predictor"] == key[1])
@@ -219,7 +224,10 @@ def summarize(table: pa.Table, backend: str | None = None,
         means = {m: float(np.mean(v[sel])) for m, v in values.items()}
         won = sel & (values["succ"] == 1.0)
         iters_success = float(np.mean(values["iters"][won])) if won.any() else None
-        cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), iters_success=iters_success, **means)
+        plans = float(np.sum(values["iters"][sel]))
+        exp_per_plan = float(np.sum(expansions[sel]) / plans) if plans > 0 else math.nan
+        cells[tuple(map(str, key))] = Cell(n=int(sel.sum()), iters_success=iters_success,
+                                           exp_per_plan=exp_per_plan, **means)
     return cells
 
 
@@ -233,8 +241,14 @@ def domain_title(domain: str) -> str:
     return DOMAIN_TITLES.get(domain, domain.replace("_", " ").capitalize())
 
 
+def is_bound(predictor: str) -> bool:
+    """A predictor that reads the truth (`predictor=truth`): a bound, never a method row."""
+    return predictor.startswith("truth")
+
+
 def _rows(cells, paper: bool) -> list[tuple[str, str]]:
-    present = {(p, q) for p, q, _ in cells}
+    """Table I's rows: the paper's order, then other methods; bounds are never among them."""
+    present = {(p, q) for p, q, _ in cells if not is_bound(q)}
     rows = [r for r in ROWS if paper or r in present]
     rows += sorted(present - set(ROWS))  # variants the paper does not have go last
     return rows
@@ -422,6 +436,9 @@ def render_markdown(cells, paper: bool = False, plan_column: str = "plan_s",
     effect = render_effects(cells, paper)
     if effect:
         md += "\n" + effect
+    bounds = render_bounds(cells)
+    if bounds:
+        md += "\n" + bounds
     if settings:
         md += "\n*Settings:*\n\n" + "".join(f"- **{name}:** {text}\n"
                                                for name, text in _settings_items(settings))
@@ -485,6 +502,33 @@ def render_effects(cells, paper: bool = False) -> str:
                 vals.append(text)
             lines.append(f"| {domain_title(domain)} | {label(*row)} | " + " | ".join(vals) + " |")
     return "*Predictor effect.* " + EFFECT_NOTE + "\n\n" + "\n".join(lines) + "\n"
+
+
+BOUND_NOTE = (
+    "Bounds, not methods: the planner given the scene's true occupancy of the unknown region as "
+    "its predictor (`predictor=truth`: the objects touched so far, what the learned models are "
+    "trained to predict, or every object), against the same planner without a predictor on the "
+    "same trials' scenes; Exp./plan = expansions over plan calls.")
+
+
+def render_bounds(cells) -> str:
+    """A markdown table of the bound rows (`is_bound`) and their effect; '' if none."""
+    ours = effects(cells)
+    lines = ["| Domain | Planner + bound | n | Succ. Rate | Δ success | Num Iter. | Iterations cut "
+             "| Exp./plan | Exp./plan without |", "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
+    for (p, q, d), c in sorted(cells.items(), key=lambda kv: (kv[0][2], kv[0][0], kv[0][1])):
+        if not is_bound(q):
+            continue
+        e, base = ours.get((p, q, d)), cells.get((p, "none", d))
+        f = lambda v, s: "–" if v is None or math.isnan(v) else s.format(v)  # noqa: E731
+        lines.append(
+            f"| {domain_title(d)} | {label(p, q)} | {c.n} | {c.succ:.2f} | "
+            f"{f(e and e.succ_change, '{:+.2f}')} | {c.iters:.2f} | "
+            f"{f(e and e.iter_cut, '{:.2f}×')} | {f(c.exp_per_plan, '{:,.0f}')} | "
+            f"{f(base and base.exp_per_plan, '{:,.0f}')} |")
+    if len(lines) == 2:
+        return ""
+    return "*Bounds.* " + BOUND_NOTE + "\n\n" + "\n".join(lines) + "\n"
 
 
 _LATEX_CHARS = {"\\": r"\textbackslash{}", "%": r"\%", "&": r"\&", "_": r"\_", "#": r"\#",

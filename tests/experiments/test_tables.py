@@ -3,6 +3,7 @@
 import copy
 import json
 import shutil
+from dataclasses import replace as dataclasses_replace
 
 import pyarrow.parquet as pq
 import pytest
@@ -417,3 +418,27 @@ def test_predictor_effect_against_the_same_planner_without_one():
     assert "CMAX + CNN" not in md
     assert tables.render_effects({("chs", "none", "pipes"): _cell(1.0, 1.0, 1.0)}) == ""
     assert "*Predictor effect.*" in tables.render_markdown(cells, paper=True)
+
+
+def test_bounds_are_never_rows_of_table_i_and_are_shown_apart():
+    """`predictor=truth` rows: not in Table I, its effect table, LaTeX or plot; in the bounds'
+    own table with their effect and expansions per plan (hand-set cells)."""
+    base = dataclasses_replace(_cell(10.0, 0.8, 300.0), exp_per_plan=4000.0)
+    bound = dataclasses_replace(_cell(4.0, 1.0, 120.0), exp_per_plan=2500.0)
+    cells = {("chs", "none", "pipes"): base, ("chs", "truth-all", "pipes"): bound,
+             ("chs", "cnn", "pipes"): _cell(8.0, 0.8, 250.0)}
+    assert tables._rows(cells, paper=False) == [("chs", "none"), ("chs", "cnn")]
+    md = tables.render_markdown(cells, paper=True)
+    table_i = md.split("*Predictor effect.*")[0]
+    assert "bound" not in table_i and "truth" not in tables.render_latex(cells, paper=True)
+    effects = md.split("*Predictor effect.*")[1].split("*Bounds.*")[0]
+    assert "true occupancy" not in effects and "CHS + CNN" in effects
+    assert ("| Pipes (Valve Manipulation) | CHS + true occupancy of every object (bound) | 10 | "
+            "1.00 | +0.20 | 4.00 | 2.50× | 2,500 | 4,000 |") in md.split("*Bounds.*")[1]
+    assert tables.render_bounds({("chs", "none", "pipes"): base}) == ""
+
+
+def test_expansions_per_plan_pool_the_trials(sweep):
+    cells = tables.summarize(tables.load_trials([sweep]))
+    # every trial expanded 1000 nodes: CHS's 4 trials 4000 over 3 + 5 + 20 + 4 = 32 plans
+    assert cells[("chs", "none", "pipes")].exp_per_plan == pytest.approx(4000 / 32)

@@ -33,6 +33,7 @@ from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 import blindjax.robot as robot_lib
 from blindjax.contact import ContactEstimate, Localizer
+from blindjax.contracts import Task, task_of
 from blindjax.errors import config_error
 from blindjax.occupancy import NoPredictor, Predictor, check_prediction, reimpose_known
 from blindjax.occupancy.partial_map import (
@@ -45,7 +46,6 @@ from blindjax.occupancy.partial_map import (
 from blindjax.planning import costs, search
 from blindjax.planning.costs import ContactRecord, LatticePlanner
 from blindjax.planning.lattice import Lattice
-from blindjax.planning.task import Task, task_of
 from blindjax.sim import Execution, Executor
 from blindjax.world import VoxelGrid, distance_field, lever_arms
 

@@ -69,11 +69,11 @@ from blindjax.contact import synthetic as synth
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
 from blindjax.contact.oracle import OracleLocalizer
 from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.loop import Loop, LoopConfig, task_of
 from blindjax.planning.chs import CHS
 from blindjax.planning.search import SearchSettings
 from blindjax.sim import GeometricBackend, MjxBackend
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
 from experiments.app import compose, launch, one_line_errors, value

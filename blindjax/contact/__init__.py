@@ -6,8 +6,8 @@ registered in `blindjax.stages`). Detection, the momentum observer, is `blindjax
 """
 
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer, particle_filter
-from blindjax.contact.estimate import ContactEstimate, Localizer
 from blindjax.contact.oracle import OracleConfig, OracleLocalizer
+from blindjax.contracts import ContactEstimate, Localizer
 
 __all__ = ["CPFConfig", "CPFLocalizer", "ContactEstimate", "Localizer", "OracleConfig",
            "OracleLocalizer", "particle_filter"]

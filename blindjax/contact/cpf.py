@@ -58,10 +58,9 @@ import numpy as np
 import blindjax.robot as robot_lib
 from blindjax import errors
 from blindjax.contact import link_estimator
-from blindjax.contact.estimate import ContactEstimate
 from blindjax.contact.nnls import MAX_RAYS, cone_rays, dot_last, nnls
+from blindjax.contracts import ContactEstimate, Execution
 from blindjax.robot import params
-from blindjax.sim.execution import Execution
 from blindjax.world.grid import VoxelGrid, check_grid
 
 N_LINKS = 7  # link 0 (the static base) .. 6

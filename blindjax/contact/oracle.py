@@ -14,9 +14,8 @@ import jax
 import jax.numpy as jnp
 
 import blindjax.robot as robot_lib
-from blindjax.contact.estimate import ContactEstimate
+from blindjax.contracts import ContactEstimate, Execution
 from blindjax.errors import config_error
-from blindjax.sim.execution import Execution
 
 
 @dataclasses.dataclass(frozen=True)

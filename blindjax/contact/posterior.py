@@ -45,9 +45,8 @@ from blindjax.contact.cpf import (
     motion_direction,
     refinement_masks,
 )
-from blindjax.contact.estimate import ContactEstimate
 from blindjax.contact.nnls import MAX_RAYS
-from blindjax.sim.execution import Execution
+from blindjax.contracts import ContactEstimate, Execution
 from blindjax.world.grid import VoxelGrid, check_grid
 
 FITTED_RESIDUAL_STD = (1.0786, 1.3033, 0.5856, 0.2051, 0.1388, 0.1030)

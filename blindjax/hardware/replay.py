@@ -22,12 +22,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from blindjax.contracts import Execution, JointSignals, observed_execution
 from blindjax.hardware.config import MAX_HELD_SAMPLES, ReplayConfig, observer_config
 from blindjax.hardware.signal_log import read_log, read_manifest
 from blindjax.robot.dynamics import arm_dynamics
 from blindjax.robot.observer import observer_init, observer_step
 from blindjax.robot.tool import Tool
-from blindjax.sim.execution import Execution, JointSignals, observed_execution
 
 
 @dataclasses.dataclass(frozen=True)

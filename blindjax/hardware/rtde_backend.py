@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from blindjax.contracts import Execution, JointSignals, observed_execution
 from blindjax.hardware import preflight
 from blindjax.hardware.config import MAX_HELD_SAMPLES, TORQUE_SIGNALS, RTDEConfig, observer_config
 from blindjax.hardware.faults import (
@@ -69,7 +70,6 @@ from blindjax.hardware.stop_signals import SignalGuard
 from blindjax.robot.dynamics import arm_dynamics
 from blindjax.robot.observer import ObserverConfig, observer_init, observer_step
 from blindjax.robot.tool import Tool
-from blindjax.sim.execution import Execution, JointSignals, observed_execution
 
 RETRACT_SETTLE_S = 0.1
 """The retract's detection arms once every |r_j| has stayed below its threshold this long:

@@ -33,10 +33,10 @@ import numpy as np
 import yaml
 
 from blindjax import resources
+from blindjax.contracts import Task
 from blindjax.errors import ConfigError
 from blindjax.hardware.config import RTDEConfig
 from blindjax.hardware.limits import PathRefused, check_path
-from blindjax.planning.task import Task
 from blindjax.robot import link_spheres, ur10e
 from blindjax.robot.tool import Tool
 from blindjax.world import primitives as prim

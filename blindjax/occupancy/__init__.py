@@ -5,6 +5,7 @@
     estimates = predictor(partial_maps, keys)      # (B, X', Y', Z') in [0, 1]
 """
 
+from blindjax.contracts import Predictor  # the contract
 from blindjax.occupancy.learned import (
     CNNConfig,
     CNNPredictor,
@@ -20,7 +21,6 @@ from blindjax.occupancy.partial_map import (
 from blindjax.occupancy.predictor import (
     NoPredictor,
     NoPredictorConfig,
-    Predictor,
     check_prediction,
     reimpose_known,
 )

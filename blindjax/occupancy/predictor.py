@@ -1,4 +1,5 @@
-"""The occupancy predictor protocol, the known-region guarantee, and `predictor=none`.
+"""The known-region guarantee, the predictions' check, and `predictor=none` (the protocol is
+`blindjax.contracts.Predictor`).
 
 A predictor maps partial maps of the unknown region, in {0 free, 0.5 unknown, 1 contact}, to
 occupancy estimates in [0, 1]. Whatever it returns, the loop then re-imposes what the robot
@@ -9,27 +10,10 @@ prediction can add structure but never overrule an observation.
 from __future__ import annotations
 
 import dataclasses
-from typing import Protocol
 
 import jax
 import jax.numpy as jnp
 import numpy as np
-
-
-class Predictor(Protocol):
-    """Batched occupancy prediction over the unknown region (B leading).
-
-    name: the registered name. informative: True when the estimate carries knowledge beyond
-    the partial map (a learned model); the occupancy penalty β of CHS and CMAX applies only
-    then (`blindjax.planning.costs.CostConfig.uses_occupancy`).
-    """
-
-    name: str
-    informative: bool
-
-    def __call__(self, partial_maps: jax.Array, keys: jax.Array) -> jax.Array:
-        """partial_maps (B, X', Y', Z') float32, keys (B,) PRNG keys -> (B, X', Y', Z')
-        estimates in [0, 1]."""
 
 
 @dataclasses.dataclass(frozen=True)

@@ -6,7 +6,7 @@
     ex = backend(paths, n_vertices, backend.world_of(scenes), keys)
 """
 
-from blindjax.sim.execution import Execution, ExecutionTruth, Executor, JointSignals
+from blindjax.contracts import Execution, ExecutionTruth, Executor, JointSignals
 from blindjax.sim.geometric import GeometricBackend, GeometricConfig, GeometricWorld
 from blindjax.sim.mjx import MjxBackend, MjxConfig, MjxWorld
 

@@ -18,9 +18,9 @@ import jax.numpy as jnp
 from flax import struct
 
 import blindjax.robot as robot_lib
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.errors import config_error
 from blindjax.robot import params
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid, distance_field, free_of_spheres, spheres_hit, swept_margin
 
 FINE_SAMPLES = 32  # q_col within 1/32 of an edge: well under a voxel of travel

@@ -47,10 +47,10 @@ from flax import struct
 
 import blindjax.robot as robot_lib
 from blindjax import errors
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.errors import config_error
 from blindjax.robot import dynamics, params
 from blindjax.robot import observer as obs
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.sim.mjx_import import mjx
 from blindjax.sim.mjx_scene import (
     SceneGeoms,

@@ -18,8 +18,8 @@ from blindjax.contact.cpf import (
     motion_direction,
     particle_filter,
 )
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.errors import ConfigError
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.stages import BACKENDS, LOCALIZERS
 from blindjax.world import VoxelGrid
 

@@ -13,9 +13,9 @@ import blindjax.robot as R
 from blindjax.contact import link_estimator as le
 from blindjax.contact import synthetic as synth
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.errors import ConfigError
 from blindjax.robot.observer import ObserverConfig
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.world import VoxelGrid
 
 ROBOT = R.ur10e()

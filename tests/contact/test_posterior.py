@@ -18,8 +18,8 @@ from blindjax.contact.posterior import (
     decide,
     log_posterior,
 )
+from blindjax.contracts import Execution, ExecutionTruth, JointSignals
 from blindjax.errors import ConfigError
-from blindjax.sim.execution import Execution, ExecutionTruth, JointSignals
 from blindjax.stages import LOCALIZERS
 from blindjax.world import VoxelGrid
 

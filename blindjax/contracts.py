@@ -1,14 +1,18 @@
-"""The execution record every backend returns, and the executor protocol.
+"""The contracts between the stages: what each one takes and returns, by shape.
 
-Who produces and who reads what (the loop composes them; `docs/design.md` has the diagram)::
+The loop (`blindjax.loop`) composes the stages; every stage package points down to this module
+and to nothing beside it::
 
-    Executor(paths, n_vertices, world, keys) -> Execution        backend: geometric, mjx, rtde
-    Localizer(execution, known_free, keys)   -> ContactEstimate  blindjax.contact
-    Predictor(partial_maps, keys)            -> estimates        blindjax.occupancy
+    stage     protocol (B scenes leading on every array)                    package
+    plan      Task + CostData -> paths (the lattice planners)                blindjax.planning
+    execute   Executor(paths, n_vertices, world, keys) -> Execution          blindjax.sim, .hardware
+    localize  Localizer(execution, known_free, keys) -> ContactEstimate      blindjax.contact
+    predict   Predictor(partial_maps, keys) -> estimates                     blindjax.occupancy
 
-`Execution` holds only what a robot can observe. What the simulation knows and a real arm does
-not (the true contact point, its link, the first colliding link) sits in `Execution.truth`,
-which only evaluation and the paper's oracle localizer read.
+`Task` is what the planner knows of a batch of scenes. `Execution` holds only what a robot can
+observe; what a simulation knows and a real arm does not (the true contact point, its link, the
+first colliding link) sits in `Execution.truth`, which only evaluation, the paper's oracle
+localizer and the `predictor=truth` bound read.
 """
 
 from __future__ import annotations
@@ -20,7 +24,45 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from blindjax.world import certified_free
+from blindjax.world import certified_free, distance_field
+
+# --------------------------------------------------------------------------------------------
+# plan: what the planner knows
+
+@struct.dataclass(frozen=True)
+class Task:
+    """What the planner knows of B scenes (B leading on every array; the grid is shared).
+
+    known_dist: (B, X, Y, Z) distance fields of the known occupancy (the cabinet's walls);
+    unknown: (X, Y, Z) bool mask of the unknown region; q_start / q_goal: (B, 6). What the
+    unknown region holds reaches only the execution backend, through its own world handle.
+    """
+
+    known_dist: jax.Array
+    unknown: jax.Array
+    q_start: jax.Array
+    q_goal: jax.Array
+
+
+_distance_fields = jax.jit(jax.vmap(distance_field, in_axes=(None, 0)))
+
+
+def task_of(scenes, full_knowledge: bool = False) -> Task:
+    """The Task of a batch of `blindjax.world.scenes.Scenes`: the distance fields of its known
+    occupancy (computed on the device), its unknown region, start and goal.
+
+    full_knowledge: take the true occupancy as known (the solvability filter's question: is
+    there a path in G when every obstacle is known?).
+    """
+    occ = scenes.occupancy if full_knowledge else scenes.known_occupancy
+    return Task(known_dist=_distance_fields(scenes.grid, jnp.asarray(occ)),
+                unknown=jnp.asarray(scenes.unknown_mask()),
+                q_start=jnp.asarray(scenes.q_start, jnp.float32),
+                q_goal=jnp.asarray(scenes.q_goal, jnp.float32))
+
+
+# --------------------------------------------------------------------------------------------
+# execute: what a backend returns
 
 
 @struct.dataclass(frozen=True)
@@ -143,4 +185,57 @@ class Executor(Protocol):
         keys (B,) PRNG keys -> Execution with B leading."""
 
 
-__all__ = ["Execution", "ExecutionTruth", "JointSignals", "Executor", "observed_execution"]
+# --------------------------------------------------------------------------------------------
+# localize: where a contact is believed to be
+
+
+@struct.dataclass(frozen=True)
+class ContactEstimate:
+    """Where a contact is believed to be (a batch adds a leading axis B).
+
+    point: (3,) estimated contact point on the robot's surface (world frame). link: int32
+    link of that point. normal: (3,) outward surface normal there. first_link: int32 the most
+    proximal link believed in contact (CHS hypotheses span first_link .. 6). valid: bool,
+    an estimate exists (False where the execution had no contact).
+    """
+
+    point: jax.Array
+    link: jax.Array
+    normal: jax.Array
+    first_link: jax.Array
+    valid: jax.Array
+
+
+class Localizer(Protocol):
+    """Batched contact localization: B leading on every input and output."""
+
+    name: str
+
+    def __call__(self, execution: Execution, known_free: jax.Array,
+                 keys: jax.Array) -> ContactEstimate:
+        """execution: the backend's record (B, ...); known_free: (B, X, Y, Z) bool voxels
+        known free before this execution; keys: (B,) PRNG keys -> ContactEstimate (B, ...)."""
+
+
+# --------------------------------------------------------------------------------------------
+# predict: occupancy estimates of the unknown region
+
+
+class Predictor(Protocol):
+    """Batched occupancy prediction over the unknown region (B leading).
+
+    name: the registered name. informative: True when the estimate carries knowledge beyond
+    the partial map (a learned model); the occupancy penalty β of CHS and CMAX applies only
+    then (`blindjax.planning.costs.CostConfig.uses_occupancy`).
+    """
+
+    name: str
+    informative: bool
+
+    def __call__(self, partial_maps: jax.Array, keys: jax.Array) -> jax.Array:
+        """partial_maps (B, X', Y', Z') float32, keys (B,) PRNG keys -> (B, X', Y', Z')
+        estimates in [0, 1]."""
+
+
+__all__ = ["ContactEstimate", "Execution", "ExecutionTruth", "Executor", "JointSignals",
+           "Localizer", "Predictor", "Task", "observed_execution", "task_of"]

@@ -40,14 +40,14 @@ from blindjax.occupancy.partial_map import (
     CONTACT_MARK,
     CONTACT_MARK_RADIUS_M,
     check_mark,
-    contact_marks,
     partial_map,
+    update_map,
 )
 from blindjax.planning import costs, search
 from blindjax.planning.costs import ContactRecord, LatticePlanner
 from blindjax.planning.lattice import Lattice
 from blindjax.sim import Execution, Executor
-from blindjax.world import VoxelGrid, distance_field, lever_arms
+from blindjax.world import VoxelGrid, crop, distance_field, lever_arms, paste
 
 FAILURES = ("", "max_iters", "plan_timeout", "plan_capacity", "plan_budget", "no_path", "error")
 NO_CLOCK_S = 1e9  # "no wall-clock limit" for search.plan, which needs a finite one
@@ -226,15 +226,12 @@ class Loop:
         return shard_scenes(belief, self.mesh)
 
     def _crop(self, w):
-        (x0, y0, z0), (nx, ny, nz) = self.offset, self.shape
-        return w[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz]
+        return crop(w, self.offset, self.shape)
 
     def _reimpose_crop(self, w, pred, free, contact):
         """Ŵ over the grid: the prediction inside the unknown region, with the known voxels
         restored (free 0, contact 1; `occupancy.reimpose_known`)."""
-        (x0, y0, z0), (nx, ny, nz) = self.offset, self.shape
-        pred = reimpose_known(pred, self._crop(free), self._crop(contact))
-        return w.at[:, x0:x0 + nx, y0:y0 + ny, z0:z0 + nz].set(pred)
+        return paste(w, reimpose_known(pred, self._crop(free), self._crop(contact)), self.offset)
 
     def predict(self, belief: Belief, unknown, keys, truth=None) -> Belief:
         """Ŵ = predictor(partial map) inside the unknown region, known voxels re-imposed.
@@ -244,9 +241,9 @@ class Loop:
         [0, 1] (checked on the host: one small reduction per call).
         """
         w = self._partial(belief.free, belief.contact, unknown)
-        crop = self._crop(w)
-        pred = self.predictor(crop, keys, truth) if self.needs_truth else self.predictor(crop, keys)
-        check_prediction(self.predictor.name, pred, crop.shape)
+        maps = self._crop(w)
+        pred = self.predictor(maps, keys, truth) if self.needs_truth else self.predictor(maps, keys)
+        check_prediction(self.predictor.name, pred, maps.shape)
         return belief.replace(estimate=self._reimpose(w, pred, belief.free, belief.contact))
 
     def with_levels(self, belief: Belief) -> Belief:
@@ -306,7 +303,9 @@ class Loop:
         """Fold one execution and its contact estimate into one scene's belief (masked by
         `active`)."""
         b = belief_one
-        free = b.free | (ex.free & unknown)
+        free, contact, left_mark = update_map(  # the map's rule, shared with the training data
+            self.grid, self.robot, self.config.contact_mark, self.config.contact_mark_radius_m,
+            b.free, b.contact, ex, est, unknown, active)
         e = jnp.maximum(ex.failed_edge, 0)
         z_from_rel = path_z[e]
         z_abs = z_from_rel + b.z
@@ -320,11 +319,6 @@ class Loop:
             kappa_slot=jnp.minimum(b.n_kappa, b.data.kappa_idx.shape[0] - 1),
             invalid_slot=jnp.minimum(b.n_invalid, b.data.invalid_z.shape[0] - 1), key=key)
         data = costs.subtract_free(self.planner.fold_contact(b.data, record), free)
-        marks = (contact_now & est.valid) & contact_marks(
-            self.grid, self.robot, self.config.contact_mark, self.config.contact_mark_radius_m,
-            ex.q_col, est.point, unknown & ~free)
-        contact = (b.contact | marks) & unknown
-        left_mark = jnp.any(marks & unknown & ~free)
         z_new = jnp.where(active, _z_of_path(path_z, ex) + b.z, b.z)
         return b.replace(
             z=z_new, free=jnp.where(active, free, b.free), contact=contact, data=data,

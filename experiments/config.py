@@ -44,9 +44,9 @@ from blindjax import resources
 from blindjax.errors import ConfigError
 from blindjax.hardware.scene import parse_yaml
 from blindjax.loop import LoopConfig
-from blindjax.occupancy.data import DataConfig
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
+from blindjax.training_data import DataConfig
 from blindjax.world import scenes as scene_lib
 
 CONFIG_DIR = resources.conf_dir()
@@ -201,6 +201,7 @@ def _app_schema(name: str, groups: tuple[str, ...], keys: list[tuple[str, Any, A
     of `classes` (their library defaults), all at the top level."""
     fields = [(g, Any, field(default=MISSING)) for g in groups]
     fields += [(k, t, field(default_factory=lambda d=d: list(d)) if isinstance(d, (list, tuple))
+                else field(default_factory=type(d)) if dataclasses.is_dataclass(d)
                 else field(default=d)) for k, t, d in keys]
     for cls in classes:
         hints = typing.get_type_hints(cls)
@@ -209,12 +210,22 @@ def _app_schema(name: str, groups: tuple[str, ...], keys: list[tuple[str, Any, A
     return dataclasses.make_dataclass(name, fields)
 
 
+@dataclass
+class MarkSchema:
+    """The loop's contact-mark keys (`loop.contact_mark`, `loop.contact_mark_radius_m`), which
+    the training data follows: the same keys and defaults as `experiments.run`'s."""
+
+    contact_mark: str = LoopConfig.contact_mark
+    contact_mark_radius_m: float = LoopConfig.contact_mark_radius_m
+
+
 GEN_DATA_KEYS = [("n", int, 1024), ("val", Optional[int], None), ("test", Optional[int], None),
                  ("seed", int, 0), ("batch", int, 64), ("shard", int, 1024),
-                 ("out", str, "${hydra:runtime.output_dir}")]
+                 ("out", str, "${hydra:runtime.output_dir}"), ("loop", MarkSchema, MarkSchema())]
 """gen_data's own keys: samples per split (val/test null: max(batch, n/16)), the seed, samples
 per jitted call, samples per shard file, the data root (default: the job's run directory;
-`out=data/predictors` is where `train` looks by default, git-ignored)."""
+`out=data/predictors` is where `train` looks by default, git-ignored), and the loop's
+contact-mark keys the partial maps follow (`loop.contact_mark=...`, as for `run`)."""
 
 TRAIN_KEYS = [("data", str, "data/predictors"), ("epochs", int, 40), ("batch", int, 32),
               ("lr", float, 1e-3), ("patience", int, 4), ("widths", List[int], (16, 32, 48, 64)),

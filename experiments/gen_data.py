@@ -1,8 +1,9 @@
-"""Training data for the occupancy predictors (`blindjax.occupancy.data` describes a sample).
+"""Training data for the occupancy predictors (`blindjax.training_data` describes a sample).
 A Hydra app over the same `domain` group as `experiments.run` (conf/gen_data.yaml):
 
     python -m experiments.gen_data domain=pipes n=20000 out=data/predictors [val=1000
-        test=1000 seed=0 batch=256 shard=1024] [noise_rad=0.25 edges=24 contact_mark=estimate ...]
+        test=1000 seed=0 batch=256 shard=1024] [noise_rad=0.25 edges=24 ...]
+        [loop.contact_mark=estimate loop.contact_mark_radius_m=0.03]   # the loop's own keys
     python -m experiments.gen_data domain=shelf domain.preset=v1 domain.max_blockers=4
     python -m experiments.gen_data -m domain=pipes,shelf        # one job per domain
 
@@ -31,6 +32,8 @@ import numpy as np
 from omegaconf import DictConfig
 from tqdm import tqdm
 
+from blindjax import training_data as samples
+from blindjax.loop import LoopConfig
 from blindjax.occupancy import data
 from experiments.app import compose, launch, one_line_errors, value
 from experiments.config import (
@@ -42,9 +45,10 @@ from experiments.config import (
 )
 
 
-def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:
-    """Composed config -> (run settings, DataConfig, the domain's settings dataclass)."""
-    run = {k: cfg[k] for k, _, _ in GEN_DATA_KEYS if k != "out"}
+def settings(cfg: DictConfig) -> tuple[dict, samples.DataConfig, object, LoopConfig]:
+    """Composed config -> (run settings, DataConfig, the domain's settings dataclass, the loop
+    settings whose contact-mark rule the maps follow)."""
+    run = {k: cfg[k] for k, _, _ in GEN_DATA_KEYS if k not in ("out", "loop")}
     run["domain"] = str(cfg.domain.name)
     for key in ("n", "batch", "shard"):
         if run[key] < 1:
@@ -56,11 +60,12 @@ def settings(cfg: DictConfig) -> tuple[dict, data.DataConfig, object]:
             run[split] = max(run["batch"], run["n"] // 16)
         elif run[split] < 1:
             raise SettingError(split, run[split], ">= 1 or null (max(batch, n // 16))")
-    fields = {f.name for f in dataclasses.fields(data.DataConfig)}
-    config = build_settings(data.DataConfig, {k: cfg[k] for k in fields}, "")
+    fields = {f.name for f in dataclasses.fields(samples.DataConfig)}
+    config = build_settings(samples.DataConfig, {k: cfg[k] for k in fields}, "")
+    loop = build_settings(LoopConfig, cfg.loop, "loop")
     domain_config = domain_config_of(cfg.domain)
     run["out"] = value(cfg, "out")
-    return run, config, domain_config
+    return run, config, domain_config, loop
 
 
 def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) -> None:
@@ -69,7 +74,7 @@ def _check_shard(path: Path, seed: int, split_id: int, start: int, stop: int) ->
         index, seeds = z["index"], z["scene_seed"]
     want = np.arange(start, stop)
     if not (np.array_equal(index, want)
-            and np.array_equal(seeds, data.scene_seed(seed, split_id, want))):
+            and np.array_equal(seeds, samples.scene_seed(seed, split_id, want))):
         raise SystemExit(f"{path} holds samples {index.min()}..{index.max()} of another run "
                          f"(seed or shard size); expected {start}..{stop - 1} of seed {seed}: "
                          f"remove it or pick another out=")
@@ -81,18 +86,20 @@ def _check_manifest(root: Path, manifest: dict) -> None:
     if not path.is_file():
         return
     old = json.loads(path.read_text())
-    for key in ("seed", "data_config", "domain_config"):
+    for key in ("seed", "data_config", "domain_config", "contact_mark"):
         if key in old and old[key] != manifest[key]:
             raise SettingError("out", str(root.parent), "a directory without other data",
                                message=f"{root} holds data with another {key} "
                                f"({old[key]} != {manifest[key]}): remove it or pick another out=")
 
 
-def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
+def generate(run: dict, config: samples.DataConfig, domain_config=None,
+             loop: LoopConfig | None = None) -> dict:
     root = Path(run["out"]) / run["domain"]
-    gen = data.Generator(run["domain"], config, domain_config)
+    gen = samples.Generator(run["domain"], config, domain_config, loop)
     identity = {"seed": run["seed"], "data_config": dataclasses.asdict(config),
-                "domain_config": dataclasses.asdict(gen.domain_config)}
+                "domain_config": dataclasses.asdict(gen.domain_config),
+                "contact_mark": samples.contact_mark_of(gen.loop)}
     _check_manifest(root, identity)
     root.mkdir(parents=True, exist_ok=True)
     sizes = {"train": run["n"], "val": run["val"], "test": run["test"]}
@@ -114,8 +121,8 @@ def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
             for b0 in range(start, stop, run["batch"]):
                 idx = np.arange(b0, b0 + run["batch"])  # full batches: one compilation
                 t = time.perf_counter()
-                out = gen(data.scene_seed(run["seed"], split_id, idx),
-                          data.action_keys(run["seed"], split_id, idx))
+                out = gen(samples.scene_seed(run["seed"], split_id, idx),
+                          samples.action_keys(run["seed"], split_id, idx))
                 dt = time.perf_counter() - t
                 keep = min(run["batch"], stop - b0)
                 parts.append({k: v[:keep] for k, v in out.items()})
@@ -136,7 +143,8 @@ def generate(run: dict, config: data.DataConfig, domain_config=None) -> dict:
                 bar.set_postfix(samples_s=f"{stats['samples'] / stats['seconds']:.1f}")
             merged = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
             idx = np.arange(start, stop)
-            data.save_shard(root / name, merged, data.scene_seed(run["seed"], split_id, idx), idx)
+            data.save_shard(root / name, merged, samples.scene_seed(run["seed"], split_id, idx),
+                            idx)
     bar.close()
     manifest = {"domain": run["domain"], "sizes": sizes, "shape": list(gen.shape),
                 "offset": list(gen.offset), "shards": shards, **identity,

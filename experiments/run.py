@@ -43,6 +43,7 @@ from blindjax.hardware.scene import SceneError, load_scene, parse_yaml, scene_ta
 from blindjax.loop import Loop, Task, scene_mesh, task_of
 from blindjax.planning import search
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
+from blindjax.training_data import contact_mark_of
 from blindjax.world import scenes as scene_lib
 from experiments.compiling import CompileLog, autotune_level
 from experiments.config import (
@@ -80,14 +81,23 @@ def job_mesh(devices: int | None):
     return None if n == 1 else scene_mesh(local[:n])
 
 
-def trained_elsewhere(meta: dict | None, domain_config) -> dict[str, tuple]:
-    """{setting: (trained on, this job)} where a predictor checkpoint's training scenes
-    (its model.json's metrics.domain_config) differ from the job's domain settings."""
-    trained = ((meta or {}).get("metrics") or {}).get("domain_config")
-    if trained is None or domain_config is None:
-        return {}
-    here = json.loads(json.dumps(dataclasses.asdict(domain_config)))
-    return {k: (trained.get(k), v) for k, v in here.items() if trained.get(k) != v}
+def trained_elsewhere(meta: dict | None, domain_config, loop=None) -> dict[str, tuple]:
+    """{setting: (trained on, this job)} where a predictor checkpoint's training data (its
+    model.json's metrics: the scenes' domain_config, the loop's contact_mark rule its maps
+    followed) differs from the job's domain settings or loop settings (what a checkpoint does
+    not record is not compared)."""
+    metrics = (meta or {}).get("metrics") or {}
+    differ = {}
+    trained = metrics.get("domain_config")
+    if trained is not None and domain_config is not None:
+        here = json.loads(json.dumps(dataclasses.asdict(domain_config)))
+        differ.update({k: (trained.get(k), v) for k, v in here.items() if trained.get(k) != v})
+    marked = metrics.get("contact_mark")
+    if marked is not None and loop is not None:
+        for key, value in contact_mark_of(loop).items():
+            if marked.get(key) != value:
+                differ[f"loop.{key}"] = (marked.get(key), value)
+    return differ
 
 
 class Job:
@@ -112,10 +122,10 @@ class Job:
         self.executor = stage(BACKENDS, spec.backend, self.grid, self.robot)
         localizer = stage(LOCALIZERS, spec.contact, self.grid, self.robot)
         predictor = stage(PREDICTORS, spec.predictor, spec.domain)
-        differ = trained_elsewhere(getattr(predictor, "meta", None), spec.domain_config)
+        differ = trained_elsewhere(getattr(predictor, "meta", None), spec.domain_config, spec.loop)
         if differ:  # a transfer experiment is legitimate, but it should never be a surprise
             print(f"warning: the {spec.predictor.name} checkpoint was trained on {spec.domain} "
-                  "scenes with other settings (trained on -> this job): " + ", ".join(
+                  "data with other settings (trained on -> this job): " + ", ".join(
                       f"{k}={a} -> {b}" for k, (a, b) in differ.items()), file=sys.stderr)
         self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, planner=planner,
                          executor=self.executor, localizer=localizer, predictor=predictor,

@@ -314,6 +314,8 @@ def train(run: dict) -> int:
     domain_config = data_domain(root, run)
     print(f"domain {run['domain']} settings (the data's manifest): "
           f"{domain_config or 'not recorded by this data set'}", flush=True)
+    # the loop's contact-mark rule the maps were folded with (None: data made before it was kept)
+    contact_mark = json.loads((root / "manifest.json").read_text()).get("contact_mark")
     xt, yt = data_lib.load_split(root, "train")
     if run["train_limit"]:
         xt, yt = xt[:run["train_limit"]], yt[:run["train_limit"]]
@@ -341,7 +343,7 @@ def train(run: dict) -> int:
               if prog["train_s"] else None,
               "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
-              "domain_config": domain_config,
+              "domain_config": domain_config, "contact_mark": contact_mark,
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
     if trainer.learned.sampled:
@@ -352,7 +354,8 @@ def train(run: dict) -> int:
     ckpt.save_model(out, trainer.kind, trainer.config, best, domain=run["domain"],
                     shape=xs.shape[1:], metrics={"test": test, "baselines": base,
                                                  "epochs": prog["epoch"], "finished": done,
-                                                 "domain_config": domain_config})
+                                                 "domain_config": domain_config,
+                                                 "contact_mark": contact_mark})
     results = Path(run["results"])
     (results / "predictors").mkdir(parents=True, exist_ok=True)
     name = f"{trainer.kind}_{run['domain']}"

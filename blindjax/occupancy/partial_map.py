@@ -1,7 +1,7 @@
 """The partial occupancy map Ŵ is built from (paper, "Occupancy Estimation Module"): voxels
 swept without collision are free, voxels at estimated contact locations are occupied, the rest
-is unknown. The loop and the predictors' training data both build it with these functions, so
-a predictor is trained on the maps it will be given.
+is unknown. The loop and the predictors' training data both fold each execution into it with
+`update_map`, so a predictor is trained on the maps it will be given.
 
 Contact marks (`contact_marks`, rule `contact_mark`):
   estimate (default): of the voxels the colliding configuration q_col newly entered (the
@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 import blindjax.robot as robot_lib
+from blindjax.contracts import ContactEstimate, Execution
 from blindjax.errors import config_error
 from blindjax.world import VoxelGrid, link_voxels
 
@@ -82,5 +83,19 @@ def contact_marks(grid: VoxelGrid, robot: robot_lib.Robot, rule: str, radius_m: 
     return marks
 
 
+def update_map(grid: VoxelGrid, robot: robot_lib.Robot, rule: str, radius_m: float, free,
+               contact, execution: Execution, estimate: ContactEstimate, unknown, active=True):
+    """One scene's (free, contact, left_mark) after one execution: the voxels its completed
+    edges certified free (inside `unknown`) join `free`; a contact of an `active` scene with a
+    valid estimate marks voxels (`contact_marks` under `rule`) in `contact`; left_mark: some
+    mark landed on a voxel that is unknown and not known free. Pure; vmap it over scenes."""
+    free = free | (execution.free & unknown)
+    observed = execution.contact & active & estimate.valid
+    marks = observed & contact_marks(grid, robot, rule, radius_m, execution.q_col, estimate.point,
+                                     unknown & ~free)
+    left_mark = jnp.any(marks & unknown & ~free)
+    return free, (contact | marks) & unknown, left_mark
+
+
 __all__ = ["CONTACT_MARK", "CONTACT_MARKS", "CONTACT_MARK_RADIUS_M", "check_mark",
-           "contact_marks", "estimate_voxels", "partial_map"]
+           "contact_marks", "estimate_voxels", "partial_map", "update_map"]

@@ -8,7 +8,7 @@ observes.
 
 Two modes (`TruthConfig.mode`):
 - `interacted`: the objects the robot has touched so far: what the learned models are trained
-  to predict (`blindjax.occupancy.data`: the voxels of every primitive touched, the rest free).
+  to predict (`blindjax.training_data`: the voxels of every primitive touched, the rest free).
   A contact touches the primitive nearest to its true contact point (signed distance), as in
   the training data.
 - `all`: every object of the scene (everything but the known structure).
@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from blindjax.errors import config_error
-from blindjax.world import Primitives, signed_distance
+from blindjax.world import Primitives, region_slices, signed_distance
 from blindjax.world.scenes import ROLE, get_domain
 from blindjax.world.scenes.common import STRUCTURE
 
@@ -77,8 +77,7 @@ class TruthPredictor:
         self._observe = jax.jit(jax.vmap(self._observe_one))
 
     def _centers(self):
-        (x0, y0, z0), (nx, ny, nz) = self.offset, self.shape
-        return self.grid.centers()[x0:x0 + nx, y0:y0 + ny, z0:z0 + nz]
+        return self.grid.centers()[region_slices(self.offset, self.shape)]
 
     def _objects_one(self, prims: Primitives):
         sd = signed_distance(prims, self._centers())  # (X', Y', Z', N)

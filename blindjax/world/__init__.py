@@ -1,7 +1,7 @@
 """Voxel grids, obstacle primitives, distance fields and robot swept volumes."""
 
 from blindjax.world.distance import NO_OBSTACLE, distance_field, squared_index_distance
-from blindjax.world.grid import VOXEL_SIZE, VoxelGrid, check_grid
+from blindjax.world.grid import VOXEL_SIZE, VoxelGrid, check_grid, crop, paste, region_slices
 from blindjax.world.primitives import (
     BOX,
     CAPSULE,
@@ -36,7 +36,8 @@ from blindjax.world.swept import (
 
 __all__ = [
     "BOX", "CAPSULE", "CYLINDER", "NO_OBSTACLE", "VOXEL_SIZE", "Primitives", "VoxelGrid", "box",
-    "capsule", "certified_free", "check_grid", "check_primitives", "concat", "cylinder", "distance_field",
+    "capsule", "certified_free", "check_grid", "check_primitives", "concat", "crop", "cylinder",
+    "distance_field", "paste", "region_slices",
     "edge_collision", "empty", "free_of_spheres", "lever_arms", "link_voxels", "n_samples", "pad", "rasterize", "robot_voxels",
     "signed_distance", "sphere_count", "sphere_voxels", "spheres_hit", "spheres_hit_fields",
     "squared_index_distance",

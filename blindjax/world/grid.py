@@ -88,6 +88,22 @@ class VoxelGrid:
         return jnp.where(self.contains(idx), flat, self.size)
 
 
+def region_slices(offset, shape) -> tuple[slice, slice, slice]:
+    """The slices of a sub-grid (the unknown region): voxels offset .. offset + shape."""
+    return tuple(slice(int(o), int(o) + int(s)) for o, s in zip(offset, shape))
+
+
+def crop(volume, offset, shape):
+    """(..., X, Y, Z) -> (..., *shape): the sub-grid at `offset` (what the predictors see)."""
+    return volume[(Ellipsis,) + region_slices(offset, shape)]
+
+
+def paste(volume, patch, offset):
+    """`volume` (..., X, Y, Z) with its sub-grid at `offset` replaced by `patch` (..., X', Y',
+    Z'): the inverse of `crop` (jax arrays)."""
+    return volume.at[(Ellipsis,) + region_slices(offset, patch.shape[-3:])].set(patch)
+
+
 def _as_origin(value) -> jax.Array:
     try:
         arr = np.asarray(value, dtype=np.float64)

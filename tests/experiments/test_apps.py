@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from blindjax.occupancy.data import DataConfig
+from blindjax.training_data import DataConfig
 from blindjax.world import scenes
 from experiments import gen_data, train
 from experiments.app import compose, old_flags
@@ -18,17 +18,20 @@ from experiments.config import SettingError
 
 
 def test_gen_data_takes_a_domain_preset_and_knobs(tmp_path):
-    run, data_cfg, domain_cfg = gen_data.settings(compose("gen_data", [
+    run, data_cfg, domain_cfg, loop = gen_data.settings(compose("gen_data", [
         "domain=shelf", "domain.preset=v1", "domain.max_blockers=3", "n=32", "noise_rad=0.1",
-        f"out={tmp_path}"]))
+        "loop.contact_mark=snapped", f"out={tmp_path}"]))
     assert domain_cfg == dataclasses.replace(scenes.preset("shelf", "v1"), max_blockers=3)
     assert data_cfg == DataConfig(noise_rad=0.1)
+    # the partial maps follow the loop's own contact-mark setting, under the loop's own key
+    assert (loop.contact_mark, loop.contact_mark_radius_m) == ("snapped", 0.03)
     assert run["domain"] == "shelf" and run["n"] == 32 and run["val"] == run["test"] == 64
 
 
 @pytest.mark.parametrize("args, message", [
     (["n=0"], "config key n=0: must be >= 1"),
     (["edges=0"], "config key edges=0: must be >= 1"),
+    (["loop.contact_mark=nearest"], "config key loop.contact_mark='nearest': must be one of"),
     (["domain.max_blockers=-1"], "config key domain.max_blockers=-1: must be >= 0"),
     (["domain.preset=nope"], "config key domain.preset='nope': must be one of paper, v1"),
 ])
@@ -44,10 +47,16 @@ def test_gen_data_refuses_to_mix_distributions_in_one_place(tmp_path):
     other["max_blockers"] = 7
     (root / "manifest.json").write_text(json.dumps(
         {"seed": 0, "data_config": dataclasses.asdict(DataConfig()), "domain_config": other}))
-    run, data_cfg, domain_cfg = gen_data.settings(compose("gen_data", [f"out={tmp_path}"]))
+    run, data_cfg, domain_cfg, loop = gen_data.settings(compose("gen_data", [f"out={tmp_path}"]))
     with pytest.raises(SettingError, match="another domain_config"):
-        gen_data.generate(run, data_cfg, domain_cfg)
+        gen_data.generate(run, data_cfg, domain_cfg, loop)
     assert not list(root.glob("*.npz"))
+    # maps folded with another contact-mark rule are another distribution too
+    (root / "manifest.json").write_text(json.dumps(
+        {"seed": 0, "data_config": dataclasses.asdict(DataConfig()),
+         "contact_mark": {"contact_mark": "point", "contact_mark_radius_m": 0.03}}))
+    with pytest.raises(SettingError, match="another contact_mark"):
+        gen_data.generate(run, data_cfg, domain_cfg, loop)
 
 
 def _data_with(tmp_path, domain_config):

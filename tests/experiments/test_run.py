@@ -14,6 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 from hydra import compose, initialize_config_dir
 
+from blindjax.loop import LoopConfig
 from blindjax.world.scenes.shelf import PRESETS
 from experiments import run as R
 from experiments.config import CONFIG_DIR, check_config_yaml, to_spec
@@ -165,3 +166,13 @@ def test_a_checkpoint_trained_on_other_scene_settings_is_named():
     assert R.trained_elsewhere(meta, PRESETS["v1"]) == {}
     assert R.trained_elsewhere({"metrics": {}}, PRESETS["paper"]) == {}
     assert R.trained_elsewhere(None, None) == {}
+
+
+def test_a_checkpoint_whose_maps_followed_another_contact_mark_rule_is_named():
+    """The loop's contact_mark is one setting: a data set records the rule its maps followed
+    (gen_data's loop.contact_mark), train copies it into the checkpoint, a job compares."""
+    meta = {"metrics": {"contact_mark": {"contact_mark": "snapped", "contact_mark_radius_m": 0.03}}}
+    assert R.trained_elsewhere(meta, None, LoopConfig()) == {
+        "loop.contact_mark": ("snapped", "estimate")}
+    assert R.trained_elsewhere(meta, None, LoopConfig(contact_mark="snapped")) == {}
+    assert R.trained_elsewhere({"metrics": {}}, None, LoopConfig()) == {}  # not recorded

@@ -1,12 +1,10 @@
-"""Training data: storage round trip, seeds, settings, and (slow) generated samples checked
-against the scenes' true occupancy."""
+"""Training data storage: the bit planes, the shards and their manifest round trip."""
 
 import json
 
 import numpy as np
 import pytest
 
-from blindjax.errors import ConfigError
 from blindjax.occupancy import data
 
 
@@ -21,20 +19,6 @@ def test_partial_map_from_bits_lets_free_win():
     free = np.array([True, False, False, True])
     con = np.array([False, True, False, True])
     np.testing.assert_array_equal(data.to_input(free, con), [0.0, 1.0, 0.5, 0.0])
-
-
-def test_scene_seeds_are_disjoint_between_splits_and_reproducible():
-    idx = np.arange(1000)
-    seeds = [data.scene_seed(5, s, idx) for s in range(3)]
-    assert len(set(np.concatenate(seeds).tolist())) == 3000
-    np.testing.assert_array_equal(data.scene_seed(5, 1, idx[7:9]), seeds[1][7:9])
-
-
-def test_settings_are_validated():
-    with pytest.raises(ConfigError, match="max_actions"):
-        data.DataConfig(min_actions=3, max_actions=2)
-    with pytest.raises(ConfigError, match="contact_mark"):
-        data.DataConfig(contact_mark="nearest")
 
 
 def test_load_split_names_a_damaged_shard(tmp_path):
@@ -61,22 +45,3 @@ def test_shards_round_trip_through_load_split(tmp_path):
     x, y = data.load_split(tmp_path, "test")
     np.testing.assert_array_equal(x, data.to_input(free, con))
     np.testing.assert_array_equal(y, tgt.astype(np.float32))
-
-
-@pytest.mark.slow
-def test_generated_samples_agree_with_the_true_scenes_and_reproduce():
-    """Two pipes samples: observations never contradict the truth, targets are the true
-    occupancy of obstacles, and sample i does not depend on its batch position."""
-    gen = data.Generator("pipes")
-    idx = np.array([3, 4])
-    out = gen(data.scene_seed(0, 0, idx), data.action_keys(0, 0, idx))
-    scenes = gen.scenes(data.scene_seed(0, 0, idx))
-    truth = np.asarray(scenes.crop_unknown(scenes.occupancy))
-    assert out["free"].shape == (2, 24, 40, 32)
-    assert not (out["free"] & truth).any()          # swept free space is truly free
-    assert not (out["target"] & ~truth).any()       # targets are true occupancy
-    assert not (out["free"] & out["target"]).any()
-    assert ((1 <= out["n_actions"]) & (out["n_actions"] <= 7)).all()
-    swapped = gen(data.scene_seed(0, 0, idx[::-1]), data.action_keys(0, 0, idx[::-1]))
-    for key in ("free", "contact", "target"):
-        np.testing.assert_array_equal(swapped[key][::-1], out[key])

@@ -10,6 +10,7 @@ import jax
 import numpy as np
 import pytest
 
+from blindjax import training_data
 from blindjax.occupancy import data as data_lib
 from blindjax.occupancy import metrics as metrics_lib
 from blindjax.occupancy.learned import DiffusionPredictorConfig
@@ -37,8 +38,8 @@ def test_the_test_split_holds_no_training_scene(domain):
     manifest = json.loads((root / "manifest.json").read_text())
     with np.load(root / manifest["shards"]["test"][0]) as z:
         seeds, index = z["scene_seed"], z["index"]
-    np.testing.assert_array_equal(seeds, data_lib.scene_seed(manifest["seed"], 2, index))
-    train = data_lib.scene_seed(manifest["seed"], 0, np.arange(manifest_train_size(domain)))
+    np.testing.assert_array_equal(seeds, training_data.scene_seed(manifest["seed"], 2, index))
+    train = training_data.scene_seed(manifest["seed"], 0, np.arange(manifest_train_size(domain)))
     assert not np.intersect1d(seeds, train).size
 
 

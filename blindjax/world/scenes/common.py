@@ -32,6 +32,7 @@ from blindjax.world import (
     concat,
     signed_distance,
 )
+from blindjax.world.grid import crop, region_slices
 from blindjax.world.primitives import frame_from_z
 
 # --------------------------------------------------------------------------------------------
@@ -309,7 +310,7 @@ class Scenes:
 
     @property
     def unknown_slices(self) -> tuple[slice, slice, slice]:
-        return tuple(slice(o, o + s) for o, s in zip(self.unknown_offset, self.unknown_shape))
+        return region_slices(self.unknown_offset, self.unknown_shape)
 
     def unknown_mask(self) -> np.ndarray:
         """(X, Y, Z) bool, True inside the unknown region."""
@@ -319,7 +320,7 @@ class Scenes:
 
     def crop_unknown(self, volume):
         """(..., X, Y, Z) -> (..., *unknown_shape): the sub-grid the predictors see."""
-        return volume[(Ellipsis,) + self.unknown_slices]
+        return crop(volume, self.unknown_offset, self.unknown_shape)
 
     def take(self, index) -> Scenes:
         """The scenes at `index` (int, slice or index array) as a Scenes batch."""

@@ -28,13 +28,11 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax import world
-from blindjax.contact import OracleLocalizer
+from blindjax.compose import build_loop
 from blindjax.loop import Loop, LoopConfig, Task, task_of
 from blindjax.planning import chs, costs, search
-from blindjax.planning.chs import CHS
 from blindjax.planning.lattice import action_delta
 from blindjax.planning.search import SearchSettings
-from blindjax.sim import GeometricBackend
 from blindjax.world import scenes as scene_lib
 from blindjax.world.scenes import generate
 
@@ -186,9 +184,7 @@ def hypotheses(grid, robot, task: Task, true_dist, n: int, key,
 
 def make_loop(scenes, robot, config: LoopConfig) -> Loop:
     """The loop of the benchmarks: CHS, the geometric backend and the oracle localizer."""
-    return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
-                planner=CHS(scenes.grid, robot), executor=GeometricBackend(scenes.grid, robot),
-                localizer=OracleLocalizer(scenes.grid, robot))
+    return build_loop(scenes.domain, loop=config, robot=robot)
 
 
 def _status_counts(status) -> dict[str, int]:

@@ -25,9 +25,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from blindjax.contact import OracleLocalizer
-from blindjax.loop import Loop, LoopConfig, task_of
-from blindjax.planning.chs import CHS
+from blindjax.compose import build_loop
+from blindjax.loop import LoopConfig, task_of
 from blindjax.sim import MjxBackend
 from blindjax.sim.mjx_import import mjx
 from blindjax.sim.mjx_scene import with_scene
@@ -105,11 +104,8 @@ def bench_loop(domain: str, batch: int, iters: int):
     robot = robot_lib.ur10e()
     sc = scene_lib.sample(domain, jax.random.key(2), batch)
     cfg = LoopConfig(max_iters=iters)
-    backend = MjxBackend(sc.grid, robot)
-    loop = Loop(sc.grid, robot, cfg, sc.unknown_offset, sc.unknown_shape,
-                planner=CHS(sc.grid, robot), executor=backend,
-                localizer=OracleLocalizer(sc.grid, robot))
-    task, world = task_of(sc), backend.world_of(sc)
+    loop = build_loop(domain, backend="mjx", loop=cfg, robot=robot)
+    task, world = task_of(sc), loop.executor.world_of(sc)
     seeds = np.arange(batch)
     loop.run(task, world, seeds)  # compiles every stage
     per_iter = []

@@ -65,15 +65,14 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
+from blindjax.compose import build_loop
 from blindjax.contact import synthetic as synth
 from blindjax.contact.cpf import CPFConfig, CPFLocalizer
-from blindjax.contact.oracle import OracleLocalizer
 from blindjax.contact.posterior import PosteriorConfig, PosteriorLocalizer
 from blindjax.contracts import Execution, ExecutionTruth, JointSignals
-from blindjax.loop import Loop, LoopConfig, task_of
-from blindjax.planning.chs import CHS
+from blindjax.loop import LoopConfig, task_of
 from blindjax.planning.search import SearchSettings
-from blindjax.sim import GeometricBackend, MjxBackend
+from blindjax.sim import MjxBackend
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
 from experiments.app import compose, launch, one_line_errors, value
@@ -231,10 +230,8 @@ def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, configs=N
     for d in domains:
         dom = scene_lib.get_domain(d)
         grid, cfg = dom.grid(), (configs or {}).get(d)
-        executor = GeometricBackend(grid, robot)
-        loop = Loop(grid, robot, LoopConfig(search=LOOP_SEARCH), dom.cabinet.unknown_offset,
-                    dom.cabinet.unknown_shape, planner=CHS(grid, robot), executor=executor,
-                    localizer=OracleLocalizer(grid, robot))
+        loop = build_loop(d, loop=LoopConfig(search=LOOP_SEARCH), robot=robot)
+        executor = loop.executor
         surface = jax.jit(lambda q: robot_lib.surface_points(robot, q)[0])
         groups = []
         for k in tqdm(range(0, n_scenes, batch), desc=f"{d} loop contacts", unit="batch"):

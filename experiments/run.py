@@ -37,12 +37,12 @@ from omegaconf import DictConfig
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
+from blindjax.compose import build_loop
 from blindjax.errors import ConfigError
 from blindjax.hardware import HardwareFault, PathRefused, PreflightRefused, RTDEConfig
 from blindjax.hardware.scene import SceneError, load_scene, parse_yaml, scene_task
-from blindjax.loop import Loop, Task, scene_mesh, task_of
+from blindjax.loop import Task, scene_mesh, task_of
 from blindjax.planning import search
-from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.training_data import contact_mark_of
 from blindjax.world import scenes as scene_lib
 from experiments.compiling import CompileLog, autotune_level
@@ -117,19 +117,15 @@ class Job:
             self.scene = load_scene(spec.scene, self.robot, limits)
             self.hardware_task, offset, shape = scene_task(self.scene, self.grid)
         self.mesh = job_mesh(spec.devices) if mesh is ... else mesh
-        stage = lambda registry, s, *args: registry.make(s.name, *args, config=s.config)  # noqa: E731
-        planner = stage(PLANNERS, spec.planner, self.grid, self.robot)
-        self.executor = stage(BACKENDS, spec.backend, self.grid, self.robot)
-        localizer = stage(LOCALIZERS, spec.contact, self.grid, self.robot)
-        predictor = stage(PREDICTORS, spec.predictor, spec.domain)
+        self.loop = build_loop(spec.domain, planner=spec.planner, backend=spec.backend,
+                               contact=spec.contact, predictor=spec.predictor, loop=spec.loop,
+                               robot=self.robot, region=(offset, shape), mesh=self.mesh)
+        self.executor, predictor = self.loop.executor, self.loop.predictor
         differ = trained_elsewhere(getattr(predictor, "meta", None), spec.domain_config, spec.loop)
         if differ:  # a transfer experiment is legitimate, but it should never be a surprise
             print(f"warning: the {spec.predictor.name} checkpoint was trained on {spec.domain} "
                   "data with other settings (trained on -> this job): " + ", ".join(
                       f"{k}={a} -> {b}" for k, (a, b) in differ.items()), file=sys.stderr)
-        self.loop = Loop(self.grid, self.robot, spec.loop, offset, shape, planner=planner,
-                         executor=self.executor, localizer=localizer, predictor=predictor,
-                         mesh=self.mesh)
         self.choices = SceneChoices.for_spec(spec, SOLVABLE_STEPS)
 
     def _solvable(self, scenes) -> np.ndarray:

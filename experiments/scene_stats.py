@@ -51,11 +51,9 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
 import blindjax.robot as robot_lib
-from blindjax.contact import OracleLocalizer
+from blindjax.compose import build_loop
 from blindjax.loop import Loop, LoopConfig, task_of
 from blindjax.planning.search import SearchSettings
-from blindjax.planning.wunknown import WUnknown
-from blindjax.sim import GeometricBackend
 from blindjax.world import scenes as scene_lib
 from blindjax.world import signed_distance, swept_volume
 from blindjax.world.scenes import common, generate
@@ -131,9 +129,7 @@ def first_plan_loop(scenes, robot, plan_timeout_s: float, capacity: int) -> Loop
     """A one-iteration Ŵ_unknown loop with the geometric backend and the oracle localizer."""
     config = LoopConfig(max_iters=1, search=SearchSettings(timeout_s=plan_timeout_s,
                                                           capacity=capacity))
-    return Loop(scenes.grid, robot, config, scenes.unknown_offset, scenes.unknown_shape,
-                planner=WUnknown(scenes.grid, robot), executor=GeometricBackend(scenes.grid, robot),
-                localizer=OracleLocalizer(scenes.grid, robot))
+    return build_loop(scenes.domain, planner="wunknown", loop=config, robot=robot)
 
 
 def first_plan(loop: Loop, scenes) -> list[str]:

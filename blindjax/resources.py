@@ -10,7 +10,7 @@ and the trained checkpoints (`results/checkpoints/`).
 
 The functions read the variables when called; the modules' path constants
 (`blindjax.occupancy.checkpoint.SHIPPED`, `blindjax.contact.link_estimator.SHIPPED`,
-`blindjax.hardware.scene.SCENE_DIR`, `experiments.config.CONFIG_DIR`) call them at import.
+`blindjax.hardware.scene.SCENE_DIR`, `experiments.runner.config.CONFIG_DIR`) call them at import.
 """
 
 from __future__ import annotations

@@ -7,7 +7,7 @@
     predictor = PREDICTORS.make("cnn", "pipes")                # (domain, config)
 
 Each entry is a factory with its settings dataclass (`blindjax.registry`); the runner builds
-the settings from Hydra's config and the stage from the settings, and `experiments.config`
+the settings from Hydra's config and the stage from the settings, and `experiments.runner.config`
 derives each option's schema from the same dataclass. The stage packages know nothing of this
 module: it sits above them all (robot → world → stages' packages → here → loop's callers).
 To add a stage, write its module and register it below (`docs/design.md` says how).

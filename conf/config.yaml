@@ -1,6 +1,6 @@
 # blindjax experiment config (Hydra). One job = n_scenes scenes of one domain, one planner
 # variant (planner x predictor), one execution backend and one contact localizer. Every setting's
-# default, reason and check live in a library dataclass (experiments/config.py lists which);
+# default, reason and check live in a library dataclass (experiments/runner/config.py lists which);
 # `python -m experiments.run --cfg job` prints the composed configuration.
 #
 #   python -m experiments.run                           # the quickstart preset (4 small jobs)
@@ -39,7 +39,7 @@ hydra:
       matplotlib: {level: WARNING}
   callbacks:
     table:
-      _target_: experiments.callbacks.PrintTable   # prints Table I when a sweep ends
+      _target_: experiments.runner.callbacks.PrintTable   # prints Table I when a sweep ends
   job:
     chdir: false       # keep the launch directory as cwd; outputs go to output_dir explicitly
     config:

@@ -4,7 +4,7 @@
 #   python -m experiments.contact_eval -m domain=pipes,shelf domain.preset=v1 contacts=50
 #   python -m experiments.contact_eval source=uniform contacts=600        # no domain: uniform links
 #   python -m experiments.contact_eval source=mjx contacts=300 batch=200 'variants=[none,all]'
-# Keys: experiments.config.CONTACT_EVAL_KEYS. The JSON and its figure go to `out` (default:
+# Keys: experiments.runner.config.CONTACT_EVAL_KEYS. The JSON and its figure go to `out` (default:
 # this job's run directory).
 defaults:
   - contact_eval_config

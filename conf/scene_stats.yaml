@@ -3,7 +3,7 @@
 #   python -m experiments.scene_stats domain=pipes                       # the domain's defaults
 #   python -m experiments.scene_stats domain=shelf domain.preset=v1 scenes=100 plan_timeout_s=5
 #   python -m experiments.scene_stats -m domain=pipes,shelf domain.max_blockers=4,8 plan=false
-# Keys: experiments.config.SCENE_STATS_KEYS. The JSON and its figure go to `out` (default:
+# Keys: experiments.runner.config.SCENE_STATS_KEYS. The JSON and its figure go to `out` (default:
 # this job's run directory).
 defaults:
   - scene_stats_config

@@ -2,7 +2,7 @@
 #   python -m experiments.train predictor=cnn domain=pipes
 #   python -m experiments.train -m predictor=cnn,diffusion domain=pipes,shelf
 #   python -m experiments.train predictor=cnn out=results/checkpoints results=results  # ship it
-# Keys: experiments.config.TRAIN_KEYS (epochs, batch, lr, widths=[16,32,48,64], ...). The
+# Keys: experiments.runner.config.TRAIN_KEYS (epochs, batch, lr, widths=[16,32,48,64], ...). The
 # domain's settings come from the data's manifest; any domain.* given here must match them.
 # The checkpoint goes to <out>/<predictor>/<domain>/ (default: this job's run directory).
 defaults:

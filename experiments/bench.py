@@ -12,7 +12,7 @@ call per shape) and take the median of repeats, synchronising on the outputs.
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import argparse

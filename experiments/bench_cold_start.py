@@ -11,12 +11,12 @@ a fresh cache: it is the measurement). Each record goes into
 `results/bench/cold_start_<device>.json` under `DOMAIN/PLANNER+PREDICTOR n=SCENES`:
 `first_plan_s` (job start to the first plan's return, scene choice and model loading included),
 `compile_s` (XLA compiling, all functions), `search_compile_s` and `search_variants` (the
-planner's search loop), the autotune level (`experiments.compiling`) and the job's wall time.
+planner's search loop), the autotune level (`experiments.runner.compiling`) and the job's wall time.
 """
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts)
 
 # isort: split
 import argparse
@@ -31,7 +31,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 
 from experiments.bench import OUT, _slug, device_name
-from experiments.run import COMPILE_RECORD
+from experiments.runner.job import COMPILE_RECORD
 
 SEARCH_FUNCTIONS = ("_run_chunk_split", "init", "result")  # search.plan's jitted pieces
 
@@ -73,7 +73,7 @@ def write(entries: dict[str, dict]) -> Path:
     record["jobs"].update(entries)
     record.update(device=device_name(), date=time.strftime("%Y-%m-%d %H:%M:%S"),
                   note="first_plan_s: job start to the first plan's return; compile_s: XLA "
-                       "compile seconds of the whole job (experiments.compiling.CompileLog); "
+                       "compile seconds of the whole job (experiments.runner.compiling.CompileLog); "
                        "fresh compilation cache")
     OUT.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(record, indent=2) + "\n")

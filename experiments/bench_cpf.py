@@ -17,7 +17,7 @@ results/bench/cpf_<device>.json. On the GPU: --batches 1,64,256,1024,4096.
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import argparse

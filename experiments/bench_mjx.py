@@ -14,7 +14,7 @@ Files: results/bench/mjx_<what>_<device>.json, naming the device (`experiments.b
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import argparse

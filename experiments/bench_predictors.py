@@ -28,7 +28,7 @@ from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy.kinds import KINDS
 from blindjax.world.scenes import get_domain
 from experiments import train
-from experiments.compiling import CompileLog, autotune_level
+from experiments.runner.compiling import CompileLog, autotune_level
 
 
 def _maps(b: int, shape, seed: int = 0) -> jax.Array:

@@ -2,11 +2,11 @@
 
     python -m experiments.choose_scenes --out results/scenes experiment=table1 domain=pipes
 
-Without --out the choices go to the cache (`experiments.scene_choice.cache_dir`). The shipped
+Without --out the choices go to the cache (`experiments.runner.scene_choice.cache_dir`). The shipped
 `results/scenes/` files are made this way, for `experiment=table1` in each domain.
 """
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import argparse
@@ -15,9 +15,9 @@ import tempfile
 
 from hydra import compose, initialize_config_dir
 
-from experiments.config import CONFIG_DIR, to_spec
-from experiments.run import Job
-from experiments.scene_choice import cache_dir
+from experiments.runner.config import CONFIG_DIR, to_spec
+from experiments.runner.job import Job
+from experiments.runner.scene_choice import cache_dir
 
 
 def main(argv=None):

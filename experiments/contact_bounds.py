@@ -12,7 +12,7 @@ For each contact, with the posterior's likelihood and masks (`contact.posterior.
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import dataclasses

@@ -48,7 +48,7 @@ minutes more (2026-12-18: 50 min for 12 scenes per domain).
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import dataclasses
@@ -75,10 +75,10 @@ from blindjax.planning.search import SearchSettings
 from blindjax.sim import MjxBackend
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
-from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
-from experiments.config import CONFIG_DIR, SettingError, domain_config_of
 from experiments.contact_bounds import bound_errors, refinement_reach, summarize_bounds
+from experiments.runner.app import compose, launch, one_line_errors, value
+from experiments.runner.config import CONFIG_DIR, SettingError, domain_config_of
 
 OUT = Path("results/contact")
 SOURCES = ("loop", "uniform", "mjx")

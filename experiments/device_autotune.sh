@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# What XLA's fast-compile default (experiments.compiling) changes on a GPU, in one short call:
+# What XLA's fast-compile default (experiments.runner.compiling) changes on a GPU, in one short call:
 #   bash experiments/device_autotune.sh DEADLINE_S [JOB...]     (the repo is the cwd, .whl carried)
 # JOB: DOMAIN/PLANNER (default pipes/cmax pipes/chs): an 8-scene `experiment=table1` job run
 # with the autotuner back on (XLA_FLAGS=--xla_gpu_autotune_level=4), into

@@ -9,7 +9,7 @@
 # job is its own Hydra run into results/device/sweep/DOMAIN-PLANNER, so a failure shows at once
 # and stops the sweep; a job directory carried back in resumes (finished trials are skipped).
 # The XLA compilation cache lives in results/device/jax_cache, so carrying it saves compiles.
-# Every job compiles with XLA's fast-compile default (experiments.compiling; XLA_FLAGS with an
+# Every job compiles with XLA's fast-compile default (experiments.runner.compiling; XLA_FLAGS with an
 # autotune level of its own overrides it) and records its compile time in its compile.json.
 # Back here, experiments/device_unpack.sh FILES_AT puts the trials, bench JSON and cache in place
 # (results.tgz, jax_cache.tgz and loose copies of the bench JSON come back in $OUT).

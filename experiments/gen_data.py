@@ -18,7 +18,7 @@ compiles unless the persistent cache has it).
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import dataclasses
@@ -35,8 +35,8 @@ from tqdm import tqdm
 from blindjax import training_data as samples
 from blindjax.loop import LoopConfig
 from blindjax.occupancy import data
-from experiments.app import compose, launch, one_line_errors, value
-from experiments.config import (
+from experiments.runner.app import compose, launch, one_line_errors, value
+from experiments.runner.config import (
     CONFIG_DIR,
     GEN_DATA_KEYS,
     SettingError,

@@ -14,7 +14,7 @@ only help at nodes where it exceeds h_joint; this counts them.
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 from types import SimpleNamespace

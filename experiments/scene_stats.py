@@ -34,7 +34,7 @@ Per scene:
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import dataclasses
@@ -57,9 +57,9 @@ from blindjax.planning.search import SearchSettings
 from blindjax.world import scenes as scene_lib
 from blindjax.world import signed_distance, swept_volume
 from blindjax.world.scenes import common, generate
-from experiments.app import compose, launch, one_line_errors, value
 from experiments.bench import device_name
-from experiments.config import CONFIG_DIR, SettingError, domain_config_of
+from experiments.runner.app import compose, launch, one_line_errors, value
+from experiments.runner.config import CONFIG_DIR, SettingError, domain_config_of
 
 WITNESS_STEPS = 8
 GEOMETRY = ("fill", "n_obstacles", "straight_collides", "straight_obstacles",

@@ -9,7 +9,7 @@ compares every trial column but the timing ones. Writes results/bench/shard_chec
 
 from __future__ import annotations
 
-import experiments.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
+import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
 
 # isort: split
 import argparse
@@ -19,8 +19,8 @@ from hydra import compose, initialize_config_dir
 
 from blindjax.loop import scene_mesh
 from experiments.bench import write_bench
-from experiments.config import CONFIG_DIR, to_spec
-from experiments.run import Job
+from experiments.runner.config import CONFIG_DIR, to_spec
+from experiments.runner.job import Job
 
 TIMING = ("plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices")
 

@@ -4,7 +4,7 @@
                                         [--plan-column plan_s|plan_wall_s]
 
 Each DIR is searched recursively for job directories (those holding `trials.parquet` or the
-store's part files, see `experiments.store`); a sweep directory therefore brings all its jobs.
+store's part files, see `experiments.runner.store`); a sweep directory therefore brings all its jobs.
 Trials are grouped by (planner, predictor, domain) and shown in the paper's row order (CHS,
 CHS + CNN, CHS + Diffusion, CMAX, ..., Ŵ + Diffusion) with a Pipes and a Shelf block of
 Succ. Rate, Num Iter., Iter. (succ.) (the mean over successful trials only; not in the paper),
@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
-from experiments.store import META_FILE, PARTS_DIR, TRIALS_FILE, TrialStore
+from experiments.runner.store import META_FILE, PARTS_DIR, TRIALS_FILE, TrialStore
 
 DOMAINS = ("pipes", "shelf")
 DOMAIN_TITLES = {"pipes": "Pipes (Valve Manipulation)", "shelf": "Shelf (Object Retrieval)"}

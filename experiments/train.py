@@ -48,9 +48,9 @@ from blindjax.occupancy.diffusion import sample_estimate
 from blindjax.occupancy.kinds import KINDS, get_kind
 from blindjax.occupancy.learned import DiffusionPredictorConfig
 from blindjax.occupancy.unet import cnn_features
-from experiments.app import compose, launch, one_line_errors
-from experiments.app import value as resolved
-from experiments.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
+from experiments.runner.app import compose, launch, one_line_errors
+from experiments.runner.app import value as resolved
+from experiments.runner.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
 
 DEFAULTS = {"predictor": "cnn", "domain": "pipes", "domain_asked": None,
             **{k: tuple(d) if isinstance(d, list) else d for k, _, d in TRAIN_KEYS}}

@@ -29,7 +29,7 @@ if "JAX_COMPILATION_CACHE_DIR" not in os.environ:
     os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
     atexit.register(shutil.rmtree, _cache, ignore_errors=True)
 
-# Scene choices (experiments.scene_choice) are cached per session, not in the user's home.
+# Scene choices (experiments.runner.scene_choice) are cached per session, not in the user's home.
 if "BLINDJAX_SCENE_CACHE" not in os.environ:
     _scenes = tempfile.mkdtemp(prefix="blindjax-test-scenes-")
     os.environ["BLINDJAX_SCENE_CACHE"] = _scenes

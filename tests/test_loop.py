@@ -17,7 +17,7 @@ from blindjax.planning.lattice import action_delta
 from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
 from blindjax.stages import PLANNERS
-from experiments.compiling import CompileLog
+from experiments.runner.compiling import CompileLog
 
 ROBOT = R.ur10e()
 GRID = W.VoxelGrid.create([0.2, -0.64, -0.6], (40, 64, 40))

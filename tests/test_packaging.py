@@ -30,7 +30,7 @@ from blindjax.stages import LOCALIZERS, PREDICTORS
 from blindjax.contact import link_estimator
 from blindjax.hardware.scene import SCENE_DIR, load_scene
 from blindjax.world import scenes
-from experiments.config import CONFIG_DIR, to_spec
+from experiments.runner.config import CONFIG_DIR, to_spec
 
 with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
     cfg = compose("config", overrides=["~experiment", "domain=shelf", "predictor=cnn",

@@ -389,7 +389,7 @@ def test_contact_cpf_on_the_geometric_backend_stops_with_the_no_signals_error():
 def test_conf_contact_cpf_composes_into_the_library_config():
     from hydra import compose, initialize_config_dir
 
-    from experiments import config as C
+    from experiments.runner import config as C
 
     overrides = ["contact=cpf", "contact.residual_std=[1,1,1,0.2,0.2,0.2]",
                  "contact.estimate=cluster", "contact.link_estimator=false"]

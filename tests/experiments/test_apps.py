@@ -13,8 +13,8 @@ import pytest
 from blindjax.training_data import DataConfig
 from blindjax.world import scenes
 from experiments import gen_data, train
-from experiments.app import compose, old_flags
-from experiments.config import SettingError
+from experiments.runner.app import compose, old_flags
+from experiments.runner.config import SettingError
 
 
 def test_gen_data_takes_a_domain_preset_and_knobs(tmp_path):

@@ -9,7 +9,7 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 
-from experiments import compiling
+from experiments.runner import compiling
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -39,7 +39,7 @@ def test_the_entry_points_set_the_flag_before_anything_starts_jax():
                  "scene_stats", "bench_mjx", "gen_data"):
         lines = [ln for ln in (ROOT / "experiments" / f"{name}.py").read_text().splitlines()
                  if ln.startswith(("import ", "from ")) and "__future__" not in ln]
-        assert lines[0].startswith("import experiments.fast_compile"), name
+        assert lines[0].startswith("import experiments.runner.fast_compile"), name
 
 
 def test_the_log_counts_compiles_per_function_and_marks():

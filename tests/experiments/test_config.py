@@ -18,7 +18,7 @@ from blindjax.planning.chs import CHSConfig
 from blindjax.planning.search import SearchSettings
 from blindjax.sim import GeometricConfig
 from blindjax.world.scenes import PipesConfig, ShelfConfig, preset
-from experiments import config as C
+from experiments.runner import config as C
 
 GROUP_OPTIONS = {
     "domain": ["pipes", "shelf", "empty"],
@@ -110,7 +110,7 @@ def test_no_two_classes_share_a_name():
 
     seen = {}
     modules = [m.name for m in pkgutil.walk_packages(blindjax.__path__, "blindjax.")
-               if "render" not in m.name] + ["experiments.config", "experiments.run"]
+               if "render" not in m.name] + ["experiments.runner.config", "experiments.run"]
     for name in modules:
         for cls_name, cls in inspect.getmembers(importlib.import_module(name), inspect.isclass):
             if cls.__module__ == name:
@@ -245,7 +245,7 @@ def test_quickstart_runs_its_sweep_without_multirun_flag(tmp_path):
     app = tmp_path / "app.py"
     app.write_text(textwrap.dedent("""
         import hydra
-        from experiments.config import CONFIG_DIR, to_spec
+        from experiments.runner.config import CONFIG_DIR, to_spec
 
         @hydra.main(config_path=str(CONFIG_DIR), config_name="config", version_base="1.3")
         def main(cfg):
@@ -284,7 +284,7 @@ LOGGING_CHECK = """
 import logging, logging.config
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from experiments.config import CONFIG_DIR
+from experiments.runner.config import CONFIG_DIR
 with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
     cfg = compose("config", return_hydra_config=True)
 job = OmegaConf.to_container(cfg.hydra.job_logging, resolve=False)

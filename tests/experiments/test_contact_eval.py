@@ -20,8 +20,6 @@ from blindjax.errors import ConfigError
 from blindjax.world import certified_free
 from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
-from experiments.app import compose
-from experiments.config import CONTACT_EVAL_KEYS
 from experiments.contact_bounds import (
     BOUNDS,
     REACH,
@@ -29,6 +27,8 @@ from experiments.contact_bounds import (
     refinement_reach,
     summarize_bounds,
 )
+from experiments.runner.app import compose
+from experiments.runner.config import CONTACT_EVAL_KEYS
 
 ROBOT = R.ur10e()
 

@@ -18,7 +18,7 @@ from blindjax.world import scenes
 from blindjax.world.scenes import common
 from examples.storage_boxes import StorageBoxesConfig
 from experiments import gen_data, train
-from experiments.config import SettingError, load_domain
+from experiments.runner.config import SettingError, load_domain
 
 SOURCE = "examples.storage_boxes:DOMAIN"
 ROOT = Path(__file__).resolve().parents[2]

@@ -16,8 +16,8 @@ from hydra import compose, initialize_config_dir
 
 from blindjax.loop import LoopConfig
 from blindjax.world.scenes.shelf import PRESETS
-from experiments import run as R
-from experiments.config import CONFIG_DIR, check_config_yaml, to_spec
+from experiments.runner import job as R
+from experiments.runner.config import CONFIG_DIR, check_config_yaml, to_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 TIMING = {"plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices"}

@@ -9,9 +9,9 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from experiments import choose_scenes
-from experiments import run as R
-from experiments.config import CONFIG_DIR, to_spec
-from experiments.scene_choice import SHIPPED_DIR, SceneChoices
+from experiments.runner import job as R
+from experiments.runner.config import CONFIG_DIR, to_spec
+from experiments.runner.scene_choice import SHIPPED_DIR, SceneChoices
 
 
 def spec_for(out, *overrides):

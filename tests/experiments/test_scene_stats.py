@@ -16,7 +16,7 @@ from blindjax.errors import ConfigError
 from blindjax.world import BOX, CYLINDER, n_samples, swept_margin
 from blindjax.world.scenes import ROLE, common, generate, preset, sample_seeds
 from experiments import scene_stats
-from experiments.app import compose
+from experiments.runner.app import compose
 
 ROBOT = R.ur10e()
 

@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from experiments.store import (
+from experiments.runner.store import (
     ADDED_COLUMNS,
     FAILURES,
     LOOP_FAILURES,
@@ -97,7 +97,7 @@ def test_stray_tmp_files_are_ignored_and_removed(tmp_path):
 _WRITER = textwrap.dedent("""
     import sys, time
     import pyarrow.parquet as pq
-    import experiments.store as store_mod
+    import experiments.runner.store as store_mod
     sys.path.insert(0, {tests!r})
     from test_store import trial
 

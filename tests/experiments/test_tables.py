@@ -9,7 +9,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from experiments import tables
-from experiments.store import TRIALS_FILE, TrialStore, validate_rows
+from experiments.runner.store import TRIALS_FILE, TrialStore, validate_rows
 
 # Per-trial (failure, num_iters, plan_s, plan_wall_s, exec_s, pred_s, total_s) of three
 # variants; failure '' is a success.
@@ -284,7 +284,7 @@ def test_iters_success_of_a_cell_without_success(tmp_path):
                     "| – | – | – | – | – | – | – | 0 |"]
 
 
-# store_meta.json as experiments.store writes it now (resume_key of a RunSpec) ...
+# store_meta.json as experiments.runner.store writes it now (resume_key of a RunSpec) ...
 NEW_META = {
     "seed": 0, "domain": "pipes",
     "loop": {"max_iters": 20, "plan_timeout_s": 5.0, "eps": 2.0, "pop_batch": 64,

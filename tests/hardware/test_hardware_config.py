@@ -7,8 +7,8 @@ from hydra import compose, initialize_config_dir
 from blindjax.errors import ConfigError
 from blindjax.hardware import ReplayConfig, RTDEConfig, caps
 from blindjax.hardware.scene import SceneError
-from experiments import config as C
 from experiments.run import scene_arguments
+from experiments.runner import config as C
 
 
 def _spec(*overrides):

@@ -18,7 +18,7 @@ pytest.importorskip("rtde_control")
 from blindjax.hardware.emulator import EmulatorConfig, EmulatorProcess, free_loopback_host  # noqa: E402
 from blindjax.hardware.scene import load_scene  # noqa: E402
 from blindjax.hardware.signal_log import read_log  # noqa: E402
-from experiments.store import TrialStore  # noqa: E402
+from experiments.runner.store import TrialStore  # noqa: E402
 
 pytestmark = pytest.mark.quiet_cpu  # the emulator runs in real time
 

@@ -11,7 +11,7 @@ from blindjax.errors import ConfigError
 from blindjax.occupancy.truth import TruthConfig, TruthPredictor
 from blindjax.world import scenes as scene_lib
 from blindjax.world.scenes.common import ROLE, STRUCTURE
-from experiments.run import refuse_unnamed_bound
+from experiments.runner.job import refuse_unnamed_bound
 
 
 @pytest.fixture(scope="module")
@@ -99,8 +99,8 @@ def test_w_with_every_true_object_reaches_the_goal_without_a_contact(tmp_path):
     """Ŵ prunes what the bound says is occupied: knowing every object, one plan, no contact."""
     from hydra import compose, initialize_config_dir
 
-    from experiments import run as R
-    from experiments.config import CONFIG_DIR, to_spec
+    from experiments.runner import job as R
+    from experiments.runner.config import CONFIG_DIR, to_spec
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[

@@ -36,8 +36,8 @@ FLOAT_COLUMNS = ("path_length",)
 def compute(domain: str, planner: str, n_scenes: int = 8) -> list[dict]:
     """The trial rows of one case (its first n_scenes scenes; a scene's trial does not depend
     on the batch it runs in), sorted by scene index, without the timing columns."""
-    from experiments.config import CONFIG_DIR, to_spec
-    from experiments.run import run_job
+    from experiments.runner.config import CONFIG_DIR, to_spec
+    from experiments.runner.job import run_job
 
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=OVERRIDES + LEGACY + [

@@ -15,7 +15,7 @@ before rewriting `trials.parquet`, the part still counts (`read` and `done_indic
 parts), and the next `append` or `consolidate` brings `trials.parquet` up to date.
 
 One store holds one variant (domain, planner, predictor, backend) and has one writer. Pass
-`meta` (the job's settings, e.g. `experiments.config.resume_key(spec)`) to have the store record
+`meta` (the job's settings, e.g. `experiments.runner.config.resume_key(spec)`) to have the store record
 it in `store_meta.json` and refuse to resume a job whose settings changed.
 """
 

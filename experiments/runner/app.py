@@ -23,7 +23,7 @@ from omegaconf import DictConfig
 from omegaconf.errors import InterpolationResolutionError
 
 from blindjax.errors import ConfigError
-from experiments.config import (
+from experiments.runner.config import (
     CONFIG_DIR,
     ConfigFileError,
     SettingError,

@@ -22,7 +22,7 @@ import pathlib
 import sys
 import tempfile
 
-SHIPPED_DIR = pathlib.Path(__file__).resolve().parents[1] / "results" / "scenes"
+SHIPPED_DIR = pathlib.Path(__file__).resolve().parents[2] / "results" / "scenes"
 FORMAT = 1
 
 

@@ -53,7 +53,6 @@ import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindj
 # isort: split
 import dataclasses
 import json
-import re
 import time
 from pathlib import Path
 
@@ -75,9 +74,9 @@ from blindjax.planning.search import SearchSettings
 from blindjax.sim import MjxBackend
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
-from experiments.bench import device_name
 from experiments.contact_bounds import bound_errors, refinement_reach, summarize_bounds
 from experiments.runner.app import compose, launch, one_line_errors, value
+from experiments.runner.bench_io import device_name, slug
 from experiments.runner.config import CONFIG_DIR, SettingError, domain_config_of
 
 OUT = Path("results/contact")
@@ -98,10 +97,6 @@ OBSTACLE_M = 0.02
 LOOP_SEARCH = SearchSettings(pop_batch=64, capacity=2 ** 17, max_expansions=40_000)
 """The loop source's first plans: a deterministic budget, so the contacts are the same on any
 machine (a plan that spends it is skipped: no execution, no contact)."""
-
-
-def slug(name: str) -> str:
-    return re.sub(r"[^a-z0-9]+", "-", name.lower()).strip("-")[:40]
 
 
 def variant_config(base, refinements):

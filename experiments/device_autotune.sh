@@ -36,7 +36,7 @@ for job in $JOBS; do
 done
 for level in 4 0; do
   run "predictors autotune $level" 150 env XLA_FLAGS=--xla_gpu_autotune_level=$level \
-    python3 -m experiments.bench_predictors --batches 1,200 --diffusion-batches 1 --repeats 3 \
+    python3 -m experiments.bench predictors --batches 1,200 --diffusion-batches 1 --repeats 3 \
     --out "$AT/at$level" ${PRED_EXTRA:-}
 done
 pack

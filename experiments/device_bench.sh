@@ -21,9 +21,9 @@ run() {  # NAME CAP_S COMMAND...
   timeout "$c" "$@" 2>&1 | grep -vE "^\s*$|Warning|warn\(" | tail -25
   echo "== $name: rc ${PIPESTATUS[0]}, $(($(date +%s) - t0)) s"
 }
-run cpf 80 python3 -m experiments.bench_cpf --batches 1,256,4096
-run predictors 120 python3 -m experiments.bench_predictors --fresh --repeats 3
-run mjx 120 python3 -m experiments.bench_mjx step --batches 1,200,1024
+run cpf 80 python3 -m experiments.bench cpf --batches 1,256,4096
+run predictors 120 python3 -m experiments.bench predictors --fresh --repeats 3
+run mjx 120 python3 -m experiments.bench mjx step --batches 1,200,1024
 kill "$copier" 2>/dev/null
 fresh
 ls -la "$OUT"

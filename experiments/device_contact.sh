@@ -2,9 +2,9 @@
 # Issue 26's device run (contact on physics), resumable over calls on one warm machine:
 #   bash experiments/device_contact.sh DEADLINE_S STAGE...      (repo is the cwd, .whl carried)
 # Stages:
-#   cpf        the filter's update at B = 1, 256, 4096          (experiments.bench_cpf)
-#   step       MJX steps/s and control lane-steps/s at B = 1, 200, 1024 (experiments.bench_mjx)
-#   iteration  one plan–execute iteration with backend=mjx at B = 200     (experiments.bench_mjx)
+#   cpf        the filter's update at B = 1, 256, 4096          (experiments.bench cpf)
+#   step       MJX steps/s and control lane-steps/s at B = 1, 200, 1024 (experiments.bench mjx)
+#   iteration  one plan–execute iteration with backend=mjx at B = 200     (experiments.bench mjx)
 #   accuracy   contact_eval --source mjx, CONTACTS (default 300) per domain at batch ACC_BATCH
 #              (200), one run per domain (ACC_DOMAINS), ACC_VARIANTS a subset of the refinements
 #   DOMAIN/PLANNER/CONTACT   a backend=mjx job (PARALLEL=1: all such jobs at once) of ROW_N (default 100) scenes at BATCH (default
@@ -43,9 +43,9 @@ for st in "$@"; do
   if [ "$c" -lt 30 ]; then echo "skip $st: $(left) s left"; continue; fi
   t0=$(date +%s)
   case $st in
-    cpf) timeout "$(cap 150)" python3 -m experiments.bench_cpf --batches "${CPF_BATCHES:-1,256,4096}" 2>&1 | quiet 20 ;;
-    step) timeout "$(cap 150)" python3 -m experiments.bench_mjx step --batches "${STEP_BATCHES:-1,200,1024}" 2>&1 | quiet 20 ;;
-    iteration) timeout "$(cap 240)" python3 -m experiments.bench_mjx loop --batch "${ITER_BATCH:-200}" --iters 1 \
+    cpf) timeout "$(cap 150)" python3 -m experiments.bench cpf --batches "${CPF_BATCHES:-1,256,4096}" 2>&1 | quiet 20 ;;
+    step) timeout "$(cap 150)" python3 -m experiments.bench mjx step --batches "${STEP_BATCHES:-1,200,1024}" 2>&1 | quiet 20 ;;
+    iteration) timeout "$(cap 240)" python3 -m experiments.bench mjx loop --batch "${ITER_BATCH:-200}" --iters 1 \
                  2>&1 | quiet 20 ;;
     accuracy)  # one run per domain, so a deadline keeps the domains already done
       for d in ${ACC_DOMAINS:-pipes shelf}; do

@@ -47,7 +47,7 @@ for st in $STAGES; do
             --single-pop-batch 256 --kappas 0,5,15 --pop-batch 256 2>&1 | grep -v "^ " | tail -12 ;;
     step) timeout "$(cap 90)" python3 -m experiments.bench step --batch 200 --kappas 0,5,15 \
             2>&1 | grep -E "edge_cost_ms|Error" ;;
-    shard) timeout "$(cap 120)" python3 -m experiments.shard_check 2>&1 | tail -8 ;;
+    shard) timeout "$(cap 120)" python3 -m experiments.bench shard 2>&1 | tail -8 ;;
     */*)
       d=${st%%/*}; rest=${st#*/}; p=${rest%%@*}; tag=""; extra=()
       if [ "$rest" != "$p" ]; then
@@ -69,7 +69,7 @@ done
 # Each job's compile record (compile.json) into results/bench/cold_start_<gpu>.json; the first
 # job on a fresh machine (an empty results/device/jax_cache) is the cold-start measurement.
 jobs=$(find "$SWEEP" -name compile.json -newer "$stamp" -printf '%h\n' | sort)
-[ -z "$jobs" ] || python3 -m experiments.bench_cold_start --from-job $jobs 2>&1 | tail -12
+[ -z "$jobs" ] || python3 -m experiments.bench cold-start --from-job $jobs 2>&1 | tail -12
 [ "${TABLE:-1}" = 0 ] || python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
 kill "$copier" 2>/dev/null
 fresh

@@ -15,7 +15,7 @@
 #   cnn:DOMAIN:MINUTES        experiments.train predictor=cnn, stopping after MINUTES of
 #   diffusion:DOMAIN:MINUTES  training (resumes from results/device/train, then writes the
 #                             shipped checkpoint, metrics JSON and figure)
-#   bench                     experiments.bench_predictors on the shipped checkpoints (cut at
+#   bench                     experiments.bench predictors on the shipped checkpoints (cut at
 #                             BENCH_S, default 300 s; its lines are printed as it goes)
 # EXTRA_TRAIN (env) adds key=value settings to every train step, e.g. "batch=64 lr=2e-3";
 # GEN_BATCH (env, default 256) is gen_data's batch.
@@ -86,7 +86,7 @@ print(min(max(n, int(sys.argv[4])), int(sys.argv[3])))" "$c" 0 \
       # shellcheck disable=SC2086
       python3 -m experiments.train predictor="$what" domain="$a" max_minutes="$b" out=results/checkpoints results=results \
         test_limit=128 ${EXTRA_TRAIN:-} 2>&1 | tr '\r' '\n' | grep -E "^\{|resumed|wrote|Error|data " ;;
-    bench) timeout "${BENCH_S:-300}" python3 -m experiments.bench_predictors --domain pipes --repeats 3 \
+    bench) timeout "${BENCH_S:-300}" python3 -m experiments.bench predictors --domain pipes --repeats 3 \
              2>&1 | grep -E "^\{|wrote|Error" ;;
     *) echo "unknown step $step"; exit 2 ;;
   esac

@@ -57,8 +57,8 @@ from blindjax.planning.search import SearchSettings
 from blindjax.world import scenes as scene_lib
 from blindjax.world import signed_distance, swept_volume
 from blindjax.world.scenes import common, generate
-from experiments.bench import device_name
 from experiments.runner.app import compose, launch, one_line_errors, value
+from experiments.runner.bench_io import device_name
 from experiments.runner.config import CONFIG_DIR, SettingError, domain_config_of
 
 WITNESS_STEPS = 8

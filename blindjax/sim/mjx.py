@@ -27,7 +27,7 @@ contact, and the detection delay: first true MJX contact to detection (`Executio
 `detection_delay_s`; −1 without a touch or a detection).
 
 Measured on the 2-core development CPU (shared, 2026-12-15): one control step of the whole
-rollout ~7 ms at B = 2 (`experiments/bench_mjx.py step`: 308 lane-steps/s; raw `mjx.step` 286
+rollout ~7 ms at B = 2 (`python -m experiments.bench mjx step`: 308 lane-steps/s; raw `mjx.step` 286
 steps/s), first call ~100 s of compilation; `experiments.run ~experiment backend=mjx
 n_scenes=2 batch_size=2 loop.max_iters=3` took 5 min 15 s (contact=oracle) and 4 min 32 s
 (contact=cpf), the solvability filter and compilation included. The default slots (28 boxes,

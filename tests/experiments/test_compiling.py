@@ -8,6 +8,7 @@ from pathlib import Path
 
 import jax
 import jax.numpy as jnp
+import pytest
 
 from experiments.runner import compiling
 
@@ -35,8 +36,7 @@ def test_the_entry_points_set_the_flag_before_anything_starts_jax():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     assert out == ["--xla_cpu_enable_fast_math=false", "--xla_gpu_autotune_level=0"]
-    for name in ("run", "bench", "bench_cold_start", "choose_scenes", "contact_eval",
-                 "scene_stats", "bench_mjx", "gen_data"):
+    for name in ("run", "choose_scenes", "contact_eval", "scene_stats", "gen_data"):
         lines = [ln for ln in (ROOT / "experiments" / f"{name}.py").read_text().splitlines()
                  if ln.startswith(("import ", "from ")) and "__future__" not in ln]
         assert lines[0].startswith("import experiments.runner.fast_compile"), name
@@ -59,3 +59,17 @@ def test_the_log_counts_compiles_per_function_and_marks():
     assert s["compile_s"] >= s["functions"]["double_it"]["s"] > 0
     assert 0 < s["done"] <= s["wall_s"]
     json.dumps(s)  # the job's compile.json
+
+
+def test_the_benchmarks_compile_fast_but_the_predictors_keep_the_autotuner(monkeypatch):
+    """`bench` sets the flag per subcommand, before importing it; `predictors` is left to XLA's
+    default (its convolutions may pay for the autotuner)."""
+    from experiments import bench
+
+    for name, want in (("predictors", ""), ("shard", "--xla_gpu_autotune_level=0")):
+        monkeypatch.setenv("XLA_FLAGS", "")
+        with pytest.raises(SystemExit) as done:
+            bench.main([name, "--help"])
+        assert done.value.code == 0 and os.environ["XLA_FLAGS"] == want, name
+    with pytest.raises(SystemExit, match="unknown benchmark 'nope'; one of world, plan"):
+        bench.main(["nope"])

@@ -57,7 +57,7 @@ def test_a_job_writes_one_row_per_scene(first_run):
 def test_a_job_records_where_its_compile_time_went(first_run):
     """compile.json: the first plan's wait and XLA's seconds, and what the cold-start bench
     makes of it (two batch shapes here, 2 + 1 scenes: two compiles of the search)."""
-    from experiments import bench_cold_start
+    from experiments.benchmarks import cold_start as bench_cold_start
 
     record = json.loads((first_run / R.COMPILE_RECORD).read_text())
     assert 0 < record["first_plan_s"] <= record["wall_s"]

@@ -1,7 +1,7 @@
 """Benchmarks of the MJX backend (not tests), written as JSON under results/bench/.
 
-    python -m experiments.bench_mjx step  [--domain pipes --batches 1,64,200,1024]
-    python -m experiments.bench_mjx loop  [--domain pipes --batch 200 --iters 3]
+    python -m experiments.bench mjx step  [--domain pipes --batches 1,64,200,1024]
+    python -m experiments.bench mjx loop  [--domain pipes --batch 200 --iters 3]
 
 step: raw `mjx.step` of the scene model (jit of vmap over scenes; steps/s = B · steps / s),
   and the backend's whole control step (controller, MJX step, observer, bookkeeping) measured
@@ -14,10 +14,6 @@ Files: results/bench/mjx_<what>_<device>.json, naming the device (`experiments.b
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
-
-# isort: split
-import argparse
 import time
 
 import jax
@@ -31,7 +27,7 @@ from blindjax.sim import MjxBackend
 from blindjax.sim.mjx_import import mjx
 from blindjax.sim.mjx_scene import with_scene
 from blindjax.world import scenes as scene_lib
-from experiments.bench import write_bench
+from experiments.runner.bench_io import write_bench
 
 
 def _tile(tree, b: int):
@@ -123,19 +119,17 @@ def bench_loop(domain: str, batch: int, iters: int):
     return write_bench(f"mjx_loop_{domain}", record)
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def add_arguments(ap):
     ap.add_argument("what", choices=("step", "loop"))
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--batches", default="1,64,200,1024")
     ap.add_argument("--batch", type=int, default=200)
     ap.add_argument("--iters", type=int, default=3)
-    args = ap.parse_args(argv)
+
+
+def run(args):
     if args.what == "step":
         bench_step(args.domain, [int(b) for b in args.batches.split(",")])
     else:
         bench_loop(args.domain, args.batch, args.iters)
 
-
-if __name__ == "__main__":
-    main()

@@ -7,7 +7,7 @@ import pytest
 import blindjax.robot as robot_lib
 from blindjax.loop import task_of
 from blindjax.world import scenes
-from experiments.bench import hypotheses
+from experiments.benchmarks.planning import hypotheses
 
 
 @pytest.mark.slow

@@ -1,7 +1,7 @@
 """Cold start: seconds from a job's start to its first plan, and what it spent compiling.
 
-    python -m experiments.bench_cold_start [--scenes 2] [JOB OVERRIDES ...]
-    python -m experiments.bench_cold_start --from-job DIR [DIR ...]
+    python -m experiments.bench cold-start [--scenes 2] [JOB OVERRIDES ...]
+    python -m experiments.bench cold-start --from-job DIR [DIR ...]
 
 The first form runs one `experiment=table1` job (default `domain=pipes planner=chs`, `--scenes`
 scenes in one batch) in a fresh process with an empty compilation cache, as a fresh machine
@@ -16,10 +16,6 @@ planner's search loop), the autotune level (`experiments.runner.compiling`) and 
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts)
-
-# isort: split
-import argparse
 import json
 import os
 import subprocess
@@ -30,7 +26,7 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from experiments.bench import OUT, _slug, device_name
+from experiments.runner.bench_io import OUT, device_name, slug
 from experiments.runner.job import COMPILE_RECORD
 
 SEARCH_FUNCTIONS = ("_run_chunk_split", "init", "result")  # search.plan's jitted pieces
@@ -68,7 +64,7 @@ def run_cold(scenes: int, overrides: list[str]) -> Path:
 
 
 def write(entries: dict[str, dict]) -> Path:
-    path = OUT / f"cold_start_{_slug(device_name())}.json"
+    path = OUT / f"cold_start_{slug(device_name())}.json"
     record = json.loads(path.read_text()) if path.exists() else {"jobs": {}}
     record["jobs"].update(entries)
     record.update(device=device_name(), date=time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -80,19 +76,21 @@ def write(entries: dict[str, dict]) -> Path:
     return path
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+def add_arguments(ap):
     ap.add_argument("--scenes", type=int, default=2, help="scenes of the cold job (one batch)")
     ap.add_argument("--from-job", type=Path, nargs="+", default=None,
                     help="job directories that already ran (with compile.json)")
     ap.add_argument("overrides", nargs="*", help="Hydra overrides of the cold job")
-    a = ap.parse_args(argv)
+
+
+def run(a):
     if a.scenes < 1:
-        ap.error(f"--scenes must be >= 1, got {a.scenes}")
+        raise SystemExit(f"error: --scenes must be >= 1, got {a.scenes}")
     dirs = a.from_job or [run_cold(a.scenes, a.overrides)]
     missing = [str(d) for d in dirs if not (d / COMPILE_RECORD).is_file()]
     if missing:
-        ap.error(f"no {COMPILE_RECORD} in {', '.join(missing)} (a job of experiments.run writes it)")
+        raise SystemExit(f"error: no {COMPILE_RECORD} in {', '.join(missing)} (a job of "
+                         "experiments.run writes it)")
     entries = dict(entry_of(d) for d in dirs)
     path = write(entries)
     for key, e in entries.items():
@@ -100,6 +98,3 @@ def main(argv=None):
               f"({e['n_compiles']} compiles; search {e['search_compile_s']} s in "
               f"{e['search_variants']} variant(s)), wall {e['wall_s']} s -> {path}")
 
-
-if __name__ == "__main__":
-    main()

@@ -1,6 +1,6 @@
 """Would an SMPL-style workspace BFS heuristic cut the planner's expansions? (the planning issue)
 
-    python -m experiments.bench heuristic [--domain pipes --scenes 6 --nodes 2000]
+    python -m experiments.bench heuristic [--domain pipes --scenes 10]
 
 SMPL's BFS heuristic is the shortest path of the end effector from its cell to the goal's cell
 through cells free of known obstacles. To keep Weighted A*'s eps bound it has to be a lower
@@ -14,9 +14,6 @@ only help at nodes where it exceeds h_joint; this counts them.
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
-
-# isort: split
 from types import SimpleNamespace
 
 import jax
@@ -29,6 +26,7 @@ import blindjax.robot as robot_lib
 from blindjax.loop import default_resolution
 from blindjax.planning import costs
 from blindjax.world import scenes as scene_lib
+from experiments.runner.bench_io import write_bench
 
 # Max ratio of a shortest 26-connected grid path to the straight segment: max over unit d with
 # d1 >= d2 >= d3 >= 0 of d3*sqrt3 + (d2-d3)*sqrt2 + (d1-d2) = |(1, sqrt2-1, sqrt3-sqrt2)|.
@@ -103,3 +101,12 @@ def check(domain: str = "pipes", n_scenes: int = 6, n_nodes: int = 2000, seed: i
             "h_bfs_over_h_joint_at_start": at_start,
             "h_bfs_over_h_joint_median": median_ratio,
             "fraction_nodes_h_bfs_above_h_joint": dominated}
+
+
+def add_arguments(ap):
+    ap.add_argument("--domain", default="pipes")
+    ap.add_argument("--scenes", type=int, default=10)
+
+
+def run(a):
+    write_bench(f"heuristic_{a.domain}", check(a.domain, a.scenes))

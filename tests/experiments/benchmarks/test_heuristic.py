@@ -2,7 +2,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import blindjax.robot as robot_lib
-from experiments.heuristic_check import GRID_STRETCH, geodesic_lower_bound
+from experiments.benchmarks.heuristic import GRID_STRETCH, geodesic_lower_bound
 
 
 def test_free_space_geodesic_brackets_the_euclidean_distance():

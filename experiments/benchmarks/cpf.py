@@ -1,7 +1,7 @@
 """Benchmark of the contact particle filter (one update of 250 particles, and batched rates)
 and, beside it, the exhaustive posterior (`contact=posterior`) on the same contacts.
 
-    python -m experiments.bench_cpf [--batches 1,16,64 --particles 250 --iterations 15]
+    python -m experiments.bench cpf [--batches 1,16,64 --particles 250 --iterations 15]
         [--no-posterior]
 
 One update = weigh every particle (its friction-cone NNLS), resample, perturb and project to
@@ -17,10 +17,6 @@ results/bench/cpf_<device>.json. On the GPU: --batches 1,64,256,1024,4096.
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
-
-# isort: split
-import argparse
 import dataclasses
 
 import jax
@@ -30,7 +26,7 @@ import numpy as np
 import blindjax.robot as robot_lib
 from blindjax.contact.cpf import CPFConfig, filter_estimate
 from blindjax.contact.posterior import PosteriorConfig, estimate_one
-from experiments.bench import timed, write_bench
+from experiments.runner.bench_io import timed, write_bench
 
 
 def wrist_contacts(robot, n: int, seed: int = 0):
@@ -64,13 +60,14 @@ def batched_posterior(robot, config: PosteriorConfig):
     return jax.jit(jax.vmap(one))
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+def add_arguments(ap):
     ap.add_argument("--batches", default="1,16,64")
     ap.add_argument("--particles", type=int, default=250)
     ap.add_argument("--iterations", type=int, default=15)
     ap.add_argument("--no-posterior", action="store_true")
-    args = ap.parse_args(argv)
+
+
+def run(args):
     batches = [int(b) for b in args.batches.split(",")]
     robot = robot_lib.ur10e()
     base = CPFConfig(n_particles=args.particles, iterations=args.iterations, admissible=False,
@@ -107,6 +104,3 @@ def main(argv=None):
         write(echo=False)
     write(echo=True)
 
-
-if __name__ == "__main__":
-    main()

@@ -1,6 +1,6 @@
 """Do scenes split across a device mesh give the trials of an unsharded run? (GPU check.)
 
-    python -m experiments.shard_check [--scenes 8] [--domain pipes]
+    python -m experiments.bench shard [--scenes 8] [--domain pipes]
 
 Runs the same scenes twice, on the default device alone and split across a mesh of every local
 device (a 1-device mesh on a 1-GPU machine still goes through the sharded code path), and
@@ -9,27 +9,23 @@ compares every trial column but the timing ones. Writes results/bench/shard_chec
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
-
-# isort: split
-import argparse
-
 import jax
 from hydra import compose, initialize_config_dir
 
 from blindjax.loop import scene_mesh
-from experiments.bench import write_bench
+from experiments.runner.bench_io import write_bench
 from experiments.runner.config import CONFIG_DIR, to_spec
 from experiments.runner.job import Job
 
 TIMING = ("plan_s", "plan_wall_s", "exec_s", "pred_s", "total_s", "batch_wall_s", "n_devices")
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__)
+def add_arguments(ap):
     ap.add_argument("--scenes", type=int, default=8)
     ap.add_argument("--domain", default="pipes")
-    a = ap.parse_args(argv)
+
+
+def run(a):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["~experiment", f"domain={a.domain}",
                                            f"n_scenes={a.scenes}", f"batch_size={a.scenes}"])
@@ -46,6 +42,3 @@ def main(argv=None):
     if diff:
         raise SystemExit(f"{len(diff)} trial values differ between sharded and unsharded runs")
 
-
-if __name__ == "__main__":
-    main()

@@ -1,19 +1,18 @@
 """Predictor timings: CNN per grid at B = 1 and B = 200, the diffusion n-sample estimate at
 B = 1 and per scene at B = 200, and training throughput (samples/s) of both models.
 
-    python -m experiments.bench_predictors [--domain pipes] [--fresh] [--batches 1,200]
+    python -m experiments.bench predictors [--domain pipes] [--fresh] [--batches 1,200]
         [--diffusion-batches 1,200] [--n-samples 50] [--steps 10] [--chunk 4]
         [--train-batch 32] [--repeats 5] [--out results/bench]
 
 Loads the shipped checkpoints (what the loop runs); --fresh times untrained models of the
-training defaults' architecture instead (`experiments.train.model_config`). Each figure is the
+training defaults' architecture instead (`experiments.runner.training.model_config`). Each figure is the
 median of --repeats timed calls after a compiling one. Writes
 results/bench/predictors_<device>.json naming the device.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import tempfile
 import time
@@ -27,7 +26,7 @@ from blindjax import occupancy
 from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy.kinds import KINDS
 from blindjax.world.scenes import get_domain
-from experiments import train
+from experiments.runner import training as train
 from experiments.runner.compiling import CompileLog, autotune_level
 
 
@@ -99,9 +98,7 @@ def _measure(args, shape, record: dict) -> None:
               flush=True)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+def add_arguments(ap):
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--fresh", action="store_true")
     ap.add_argument("--batches", default="1,200")
@@ -113,7 +110,9 @@ def main(argv=None) -> int:
     ap.add_argument("--train-batch", type=int, default=32)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--out", default=str(ckpt.REPO_ROOT / "results" / "bench"))
-    args = ap.parse_args(argv)
+
+
+def run(args) -> int:
     shape = tuple(get_domain(args.domain).cabinet.unknown_shape)
     device = jax.devices()[0].device_kind
     record = {"device": device, "platform": jax.devices()[0].platform, "jax": jax.__version__,
@@ -133,6 +132,3 @@ def main(argv=None) -> int:
     print(f"wrote {path}")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())

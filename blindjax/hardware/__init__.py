@@ -8,7 +8,7 @@
 Modules: `caps` (the hard caps), `config` (settings), `preflight`, `limits` (the path check),
 `rtde_link` (ur-rtde: samples, moves, the controller's watchdog, the stop), `rtde_backend`,
 `stop_signals` (SIGINT/SIGTERM as exceptions), `faults`, `signal_log` (`read_log`), `replay`,
-`scene` (scene files), `emulator` (with `emulated_arm`, `emulator_fields`), `protocol`,
+`scene` (scene files), `emulator` (a package: the controller emulator), `protocol`,
 `control_script`. ur-rtde is imported only when a backend connects; install it with
 `pip install 'blindjax[hardware]'`.
 """

@@ -28,7 +28,7 @@ import json
 import sys
 from pathlib import Path
 
-from experiments.tables import PAPER, load_trials, summarize
+from experiments.report import PAPER, load_trials, summarize
 
 DOMAINS = ("pipes", "shelf")
 SETTINGS = {

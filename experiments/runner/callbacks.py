@@ -7,7 +7,7 @@ from pathlib import Path
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
 
-from experiments import tables
+from experiments import report
 
 
 class PrintTable(Callback):
@@ -15,13 +15,13 @@ class PrintTable(Callback):
 
     def on_multirun_end(self, config: DictConfig, **kwargs) -> None:
         sweep_dir = Path(config.hydra.sweep.dir)
-        if not tables.find_job_dirs([sweep_dir]):
+        if not report.find_job_dirs([sweep_dir]):
             return
-        table = tables.load_trials([sweep_dir])
-        cells = tables.summarize(table)
-        settings = tables.settings_note(table)
-        contact = tables.shows_contact(table)
-        paths = tables.write(cells, sweep_dir / "table1", settings=settings, contact=contact)
+        table = report.load_trials([sweep_dir])
+        cells = report.summarize(table)
+        settings = report.settings_note(table)
+        contact = report.shows_contact(table)
+        paths = report.write(cells, sweep_dir / "table1", settings=settings, contact=contact)
         print()
-        print(tables.render_markdown(cells, settings=settings, contact=contact))
+        print(report.render_markdown(cells, settings=settings, contact=contact))
         print("table and figure: " + ", ".join(map(str, paths)))

@@ -14,7 +14,7 @@ and picks per domain the setting with the lowest score (only complete jobs compe
     python -m experiments.calibrate pick SWEEP [--scenes 100] [--out calibration.json]
         [--chosen DOMAIN]   # print only DOMAIN's chosen overrides (for a shell script)
     python -m experiments.calibrate todo SWEEP calibration|rows [--planners chs,cmax]
-        [--extra k=v,...]   # device_run.sh stage specs of the jobs not yet complete
+        [--extra k=v,...]   # the device driver's sweep specs of the jobs not yet complete
                             # (rows: once calibrated); --extra: overrides for every job
 
 Order of the calibration stages: t2, t3, t1 (the middle first, the easiest last), so that a
@@ -59,8 +59,8 @@ def order_of(domain: str) -> tuple:
 
 
 def overrides(tag: str, domain: str | None = None) -> str:
-    """`domain.k=v,...` of a setting (of `domain`, or a shared one), as device_run.sh's stage
-    specs take them."""
+    """`domain.k=v,...` of a setting (of `domain`, or a shared one), as the device driver's
+    sweep stage specs take them."""
     known = settings_of(domain) if domain else SETTINGS
     if tag not in known:
         raise SystemExit(f"unknown setting {tag!r}"

@@ -1,11 +1,12 @@
 #!/usr/bin/env bash
-# Unpack what experiments/device_run.sh and device_train.sh sent back into the places we ship
-# it from:
-#   bash experiments/device_unpack.sh FILES_AT
-# FILES_AT: the folder holding results.tgz and/or device_train.sh's archives (run's files_at).
+# Unpack what experiments/device/run.sh sent back into the places we ship it from:
+#   bash experiments/device/unpack.sh FILES_AT
+# FILES_AT: the folder holding results.tgz and the other archives (the device call's files_at).
 # A checkpoint (ckpt_KIND_DOMAIN.tgz) replaces results/checkpoints/KIND/DOMAIN whole (orbax
-# names its files by content, so old and new ones must not mix); predictors.tgz brings the
-# training metrics, figures and bench JSON, data_DOMAIN.tgz the data set. Sweep jobs with trials go to
+# names its files by content, so old and new ones must not mix); data_DOMAIN.tgz brings the data
+# set; results.tgz the training metrics and figures (results/predictors, results/figures),
+# the contact study's GPU results (results/contact) and the rest below (an older call's
+# predictors.tgz is unpacked as it is). Sweep jobs with trials go to
 # results/tables/table1_sweep/DOMAIN-PLANNER/ (trials.parquet, store_meta.json, config.yaml),
 # their wall times are appended to its sweep_wall.txt, GPU bench JSON goes to results/bench/ and
 # the compilation cache to results/device/jax_cache (carry it next time). Then re-render with
@@ -14,12 +15,13 @@
 # job cut short has only the store's part files: it is skipped here; carry
 # results/device/sweep back in the next run to resume it.
 set -euo pipefail
-src=${1:?usage: device_unpack.sh FILES_AT}
-gpu_bench() {  # copy the non-CPU bench JSON of folder $1 to results/bench/
-  mkdir -p results/bench
+src=${1:?usage: unpack.sh FILES_AT}
+gpu_json() {  # copy the non-CPU JSON of folder $1 to folder $2 (default results/bench)
+  local to=${2:-results/bench} f
+  mkdir -p "$to"
   for f in "$1"/*.json; do
     [ -f "$f" ] || continue
-    case $(basename "$f") in *cpu-*) ;; *) cp "$f" results/bench/ && echo "bench $(basename "$f")" ;; esac
+    case $(basename "$f") in *cpu-*) ;; *) cp "$f" "$to/" && echo "$to/$(basename "$f")" ;; esac
   done
 }
 trained=0
@@ -38,7 +40,7 @@ done
 if [ ! -f "$src/results.tgz" ]; then  # cut short: only the bench JSON copied so far
   ls "$src"/*.json >/dev/null 2>&1 || [ "$trained" = 1 ] \
     || { echo "no results.tgz, training archive or bench JSON in $src" >&2; exit 1; }
-  gpu_bench "$src"
+  gpu_json "$src"
   exit 0
 fi
 tmp=$(mktemp -d)
@@ -57,7 +59,12 @@ done
 if [ -f "$tmp/results/device/sweep_wall.txt" ]; then
   cat "$tmp/results/device/sweep_wall.txt" >> results/tables/table1_sweep/sweep_wall.txt
 fi
-gpu_bench "$tmp/results/bench"
+gpu_json "$tmp/results/bench"
+gpu_json "$tmp/results/contact" results/contact
+for d in results/predictors results/figures; do
+  [ -d "$tmp/$d" ] || continue
+  mkdir -p "$d" && cp -r "$tmp/$d/." "$d/" && echo "$d unpacked"
+done
 if [ -d "$tmp/results/device/jax_cache" ]; then
   mkdir -p results/device/jax_cache && cp -r "$tmp/results/device/jax_cache/." results/device/jax_cache/
 fi

@@ -1,12 +1,18 @@
-"""experiments/device_unpack.sh on archives shaped like the device scripts' (no GPU needed)."""
+"""experiments/device/: the driver's stages on the CPU at tiny size, and unpack.sh on archives
+shaped like the driver's (no GPU needed)."""
 
+import os
+import shutil
 import subprocess
+import sys
 import tarfile
 from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[2] / "experiments" / "device_unpack.sh"
+ROOT = Path(__file__).resolve().parents[2]
+DEVICE = ROOT / "experiments" / "device"
+SCRIPT = DEVICE / "unpack.sh"
 
 
 def _write(path: Path, text: str) -> None:
@@ -81,3 +87,54 @@ def test_an_archive_without_its_checkpoint_is_refused(repo, tmp_path):
 def test_an_empty_folder_is_an_error(repo, tmp_path):
     r = _unpack(repo, tmp_path)
     assert r.returncode == 1 and "no results.tgz" in r.stderr
+
+
+def _driver(cwd: Path, out: Path, *args: str, **env) -> subprocess.CompletedProcess:
+    out.mkdir(parents=True, exist_ok=True)
+    path = f"{Path(sys.executable).parent}:{os.environ['PATH']}"
+    return subprocess.run(["bash", str(cwd / "experiments/device/run.sh"), *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=900,
+                          env={**os.environ, "PATH": path, "SKIP_WHEELS": "1", "OUT": str(out),
+                               "JAX_PLATFORMS": "cpu", **env})
+
+
+def _checkout(tmp_path: Path) -> Path:
+    """The code, configs and shipped scenes in a scratch folder: the driver writes results/."""
+    repo = tmp_path / "checkout"
+    for part in ("blindjax", "experiments", "conf", "results/scenes"):
+        shutil.copytree(ROOT / part, repo / part, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "pyproject.toml", repo)
+    return repo
+
+
+def test_an_unknown_stage_is_named_and_fails_the_call(tmp_path):
+    repo = _checkout(tmp_path)
+    r = _driver(repo, tmp_path / "out", "60", "nonsense", "world")
+    assert r.returncode == 1
+    assert "unknown stage nonsense" in r.stdout and "skip world: an earlier stage failed" in r.stdout
+    assert (tmp_path / "out/results.tgz").is_file()
+
+
+def test_a_bare_call_names_its_usage(tmp_path):
+    r = subprocess.run(["bash", str(DEVICE / "run.sh")], capture_output=True, text=True)
+    assert r.returncode != 0 and "usage: run.sh DEADLINE_S STAGE" in r.stderr
+
+
+@pytest.mark.slow
+def test_a_sweep_stage_dry_runs_on_the_cpu_and_unpacks(tmp_path):
+    repo = _checkout(tmp_path)
+    out = tmp_path / "out"
+    r = _driver(repo, out, "600", "sweep:pipes/chs", N="1", BATCH="1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "pipes chs+none: 1 trials" in r.stdout
+    with tarfile.open(out / "results.tgz") as tar:
+        names = tar.getnames()
+    assert "results/device/sweep/pipes-chs/trials.parquet" in names
+    assert "results/device/sweep/pipes-chs/compile.json" in names
+    assert any(n.startswith("results/device/table1") for n in names)
+    target = tmp_path / "target"
+    target.mkdir()
+    u = _unpack(target, out)
+    assert u.returncode == 0, u.stderr
+    assert (target / "results/tables/table1_sweep/pipes-chs/trials.parquet").is_file()
+    assert not list((target / "results/bench").glob("*cpu-*"))  # a dry run's JSON stays out

@@ -1,0 +1,206 @@
+#!/usr/bin/env bash
+# Every GPU job of blindjax, as stages of one call on a lent machine (the repo is the cwd, .whl
+# carried; see the device tool's README):
+#   bash experiments/device/run.sh DEADLINE_S STAGE...
+# DEADLINE_S counts from the script's start; each stage has its own cap within it, a stage that
+# cannot start with 30 s left is skipped, and what finished comes back (give the call a limit
+# of DEADLINE_S + 30 s: the packing comes after it). Stages run in the order given:
+#   benchmarks (JSON under results/bench/ naming the device)
+#     world plan step shard cpf mjx-step mjx-iteration
+#     predictors            the predictors at the training defaults' architecture (--fresh)
+#     trained-predictors    the predictors on the shipped checkpoints
+#   sweep:DOMAIN/PLANNER[@TAG:KEY=V,KEY=V]
+#                           an `experiment=table1` job of N scenes (env N, default 200) at BATCH
+#                           (default 200) into results/device/sweep/DOMAIN-PLANNER[-TAG];
+#                           a failed job stops the stages after it; a job directory carried back
+#                           in resumes (finished trials are skipped)
+#   mjx:DOMAIN/PLANNER/CONTACT
+#                           a backend=mjx job of ROW_N (100) scenes at BATCH into
+#                           results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT
+#   accuracy                contact_eval source=mjx: CONTACTS (300) per domain (ACC_DOMAINS) at
+#                           ACC_BATCH (200); ACC_VARIANTS, ACC_ESTIMATORS subsets
+#   calibrate               the calibration jobs (experiments/calibrate.py, CAL_N = 100 scenes
+#                           each) not yet complete, the pick (results/device/calibration.json),
+#                           then the rows (PLANNERS, default chs,cmax) on ROW_N (200) scenes
+#                           with each domain's choice (ROWS=0: none); EXTRA: overrides for all
+#   scene-stats             scene_stats of each domain's chosen calibration setting
+#   autotune:DOMAIN/PLANNER an AT_SCENES (8) job with XLA's autotuner back on
+#                           (--xla_gpu_autotune_level=4), no cache, into results/device/autotune/,
+#                           to compare scene by scene with the default's first 8
+#   autotune-predictors     the predictor benchmark at autotune levels 4 and 0 (PRED_EXTRA)
+#   data:DOMAIN:N:SECONDS   gen_data with N training samples (val/test N/16), cut at SECONDS;
+#                           N=auto: a probe (PROBE_S, 300 s) measures samples/s and N is what
+#                           fits 85 % of SECONDS (whole shards of 2048, DATA_MIN..DATA_MAX);
+#                           GEN_BATCH (256); shards already there are kept (carry data/ to resume)
+#   cnn:DOMAIN:MINUTES, diffusion:DOMAIN:MINUTES
+#                           experiments.train for MINUTES (EXTRA_TRAIN: key=value settings),
+#                           resuming from results/device/train on a warm machine
+# At the end: each sweep job's compile record (compile.json) into
+# results/bench/cold_start_<device>.json, Table I of the sweep jobs (TABLE=0: not), and the
+# packing: bench and contact JSON loose in $OUT as they are written, results.tgz (bench,
+# device, contact and predictor results), jax_cache.tgz, ckpt_KIND_DOMAIN.tgz, data_DOMAIN.tgz.
+# Back here: bash experiments/device/unpack.sh FILES_AT. A CPU dry run of the exact stages:
+# SKIP_WHEELS=1 OUT=/tmp/dry N=2 BATCH=2 bash experiments/device/run.sh 600 sweep:pipes/chs
+set -uo pipefail
+DEADLINE=${1:?usage: run.sh DEADLINE_S STAGE...}
+shift
+HERE=$(dirname "$0")
+. "$HERE/lib.sh"
+SWEEP=results/device/sweep
+
+stage() {  # NAME CAP_S COMMAND...: one capped command, its tail and its time
+  local name=$1 c t0; c=$(cap "$2"); shift 2
+  if [ "$c" -lt 30 ]; then echo "skip $name: $(left) s left"; return 0; fi
+  t0=$(date +%s)
+  timeout "$c" "$@" 2>&1 | quiet "${TAIL:-12}"
+  local rc=${PIPESTATUS[0]}
+  echo "== $name: rc $rc, $(($(date +%s) - t0)) s"
+  return "$rc"
+}
+
+job() {  # NAME DIR N OVERRIDES...: one experiments.run job, its wall time in sweep_wall.txt
+  local name=$1 dir=$2 n=$3 t0 rc; shift 3
+  t0=$(date +%s)
+  TAIL=6 stage "$name" "$(left)" python3 -m experiments.run hydra.mode=RUN n_scenes="$n" \
+    batch_size="${BATCH:-200}" "$@" hydra.run.dir="$dir" hydra/job_logging=disabled
+  rc=$?
+  echo "$name n_scenes=$n batch=${BATCH:-200} rc=$rc wall_s=$(($(date +%s) - t0))" \
+    >> results/device/sweep_wall.txt
+  return "$rc"
+}
+
+sweep() {  # DOMAIN/PLANNER[@TAG:KEY=V,...] N
+  local spec=$1 d rest p tag="" extra=()
+  d=${spec%%/*}; rest=${spec#*/}; p=${rest%%@*}
+  if [ "$rest" != "$p" ]; then
+    local knobs=${rest#*@}; tag=-${knobs%%:*}
+    [ "$knobs" = "${knobs#*:}" ] || IFS=',' read -r -a extra <<< "${knobs#*:}"
+  fi
+  job "$spec" "$SWEEP/$d-$p$tag" "$2" experiment=table1 domain="$d" planner="$p" "${extra[@]}"
+}
+
+calibrate() {
+  local n_args=(--calibration-scenes "${CAL_N:-100}" --row-scenes "${ROW_N:-200}") spec
+  [ -z "${EXTRA:-}" ] || n_args+=(--extra "$EXTRA")
+  for spec in $(python3 -m experiments.calibrate todo "$SWEEP" calibration "${n_args[@]}"); do
+    sweep "$spec" "${CAL_N:-100}" || return 1
+  done
+  python3 -m experiments.calibrate pick "$SWEEP" --scenes "${CAL_N:-100}" \
+    --out results/device/calibration.json || return 1
+  [ "${ROWS:-1}" = 1 ] || return 0
+  for spec in $(python3 -m experiments.calibrate todo "$SWEEP" rows \
+                  --planners "${PLANNERS:-chs,cmax}" "${n_args[@]}"); do
+    sweep "$spec" "${ROW_N:-200}" || return 1
+  done
+}
+
+scene_stats() {
+  local d o knobs
+  for d in pipes shelf; do
+    o=$(python3 -m experiments.calibrate pick "$SWEEP" --scenes "${CAL_N:-100}" --chosen "$d") \
+      || continue
+    IFS=',' read -r -a knobs <<< "$o"   # domain.KEY=VALUE,...
+    TAIL=15 stage "scene-stats $d" 600 python3 -m experiments.scene_stats domain="$d" \
+      scenes="${CAL_N:-100}" plan_timeout_s=5 "${knobs[@]}" out=results/device/scene_stats \
+      hydra.run.dir="results/device/scene_stats/$d-run"
+  done
+}
+
+accuracy() {  # one run per domain, so a deadline keeps the domains already done
+  local d
+  for d in ${ACC_DOMAINS:-pipes shelf}; do
+    TAIL=25 stage "accuracy $d" 600 python3 -m experiments.contact_eval source=mjx domain="$d" \
+      contacts="${CONTACTS:-300}" batch="${ACC_BATCH:-200}" out=results/contact \
+      hydra.run.dir="results/device/contact_eval/$d" \
+      ${ACC_VARIANTS:+"variants=[$ACC_VARIANTS]"} ${ACC_ESTIMATORS:+"estimators=[$ACC_ESTIMATORS]"}
+  done
+}
+
+gen_data() {  # DOMAIN N SECONDS
+  local dom=$1 n=$2 secs=$3 gb=${GEN_BATCH:-256} t0 rest
+  t0=$(date +%s)
+  if [ "$n" = auto ]; then
+    rm -rf "/tmp/probe_data_$dom"  # a probe resumed from old shards would time nothing
+    timeout "$(cap "${PROBE_S:-300}")" python3 -m experiments.gen_data domain="$dom" n=$((3 * gb)) \
+      val="$gb" test="$gb" batch="$gb" shard=2048 out="/tmp/probe_data_$dom" \
+      hydra.run.dir="results/device/gen_data/probe_$dom" 2>&1 | grep -E "^\{" > "/tmp/probe_$dom.json"
+    n=$(python3 - "$secs" "${DATA_MAX:-65536}" "${DATA_MIN:-2048}" "/tmp/probe_$dom.json" <<'EOF'
+import json, sys
+r = json.load(open(sys.argv[4]))
+rate = r["samples_per_s_after_first_call"] or r["samples_per_s"]
+n = int(rate * 0.85 * int(sys.argv[1]) / (1 + 2 / 16)) // 2048 * 2048
+print(min(max(n, int(sys.argv[3])), int(sys.argv[2])))
+EOF
+    ) || { echo "the probe of $dom failed within PROBE_S: $(cat "/tmp/probe_$dom.json")"; return 1; }
+    echo "probe $dom: $(cat "/tmp/probe_$dom.json") -> n=$n"
+    t0=$(date +%s)  # SECONDS are the generation's own (its compile is cached by the probe)
+  fi
+  rest=$(( secs - ($(date +%s) - t0) ))
+  made+=("data:$dom")
+  stage "data $dom" "$rest" python3 -m experiments.gen_data domain="$dom" n="$n" batch="$gb" \
+    shard=2048 out=data/predictors hydra.run.dir="results/device/gen_data/$dom" | tee "/tmp/gen_$dom.log"
+  # a resumed generation with nothing left to make prints no rate: keep the last one
+  if grep -E "^\{" "/tmp/gen_$dom.log" > "/tmp/gen_$dom.json"; then
+    mv "/tmp/gen_$dom.json" "results/bench/gen_data_$dom.json"
+  fi
+}
+
+ok=1
+for st in "$@"; do
+  [ "$ok" = 1 ] || { echo "skip $st: an earlier stage failed"; continue; }
+  case $st in
+    world) stage world 240 python3 -m experiments.bench world --batches 1,1000,100000 \
+             --max-scenes 8192 --scene-calls "${SCENE_CALLS:-1024}" ;;
+    plan) stage plan 300 python3 -m experiments.bench plan --scenes "${PLAN_SCENES:-8}" \
+            --batch 200 --single-pop-batch 256 --kappas 0,5,15 --pop-batch 256 ;;
+    step) stage step 90 python3 -m experiments.bench step --batch 200 --kappas 0,5,15 ;;
+    shard) stage shard 120 python3 -m experiments.bench shard ;;
+    cpf) stage cpf 150 python3 -m experiments.bench cpf --batches "${CPF_BATCHES:-1,256,4096}" ;;
+    mjx-step) stage mjx-step 150 python3 -m experiments.bench mjx step \
+                --batches "${STEP_BATCHES:-1,200,1024}" ;;
+    mjx-iteration) stage mjx-iteration 240 python3 -m experiments.bench mjx loop \
+                     --batch "${ITER_BATCH:-200}" --iters 1 ;;
+    predictors) stage predictors 150 python3 -m experiments.bench predictors --fresh --repeats 3 ;;
+    trained-predictors) TAIL=25 stage trained-predictors "${BENCH_S:-300}" \
+                          python3 -m experiments.bench predictors --domain pipes --repeats 3 ;;
+    sweep:*) sweep "${st#sweep:}" "${N:-200}" || ok=0 ;;
+    mjx:*/*/*)
+      IFS=/ read -r d p k <<< "${st#mjx:}"
+      job "$st" "$SWEEP/$d-$p-mjx-$k" "${ROW_N:-100}" '~experiment' backend=mjx domain="$d" \
+        planner="$p" contact="$k" loop.pop_batch=256 loop.capacity=524288 || ok=0 ;;
+    accuracy) accuracy ;;
+    calibrate) calibrate || ok=0 ;;
+    scene-stats) scene_stats ;;
+    autotune:*/*)
+      spec=${st#autotune:}; d=${spec%%/*}; p=${spec#*/}
+      stage "$st" 240 env -u JAX_COMPILATION_CACHE_DIR XLA_FLAGS=--xla_gpu_autotune_level=4 \
+        python3 -m experiments.run experiment=table1 hydra.mode=RUN domain="$d" planner="$p" \
+        n_scenes="${AT_SCENES:-8}" batch_size="${AT_SCENES:-8}" \
+        hydra.run.dir="results/device/autotune/$d-$p" hydra/job_logging=disabled ;;
+    autotune-predictors)
+      for level in 4 0; do
+        # shellcheck disable=SC2086
+        stage "predictors autotune $level" 150 env -u JAX_COMPILATION_CACHE_DIR \
+          XLA_FLAGS=--xla_gpu_autotune_level=$level python3 -m experiments.bench predictors \
+          --batches 1,200 --diffusion-batches 1 --repeats 3 --out "results/device/autotune/at$level" \
+          ${PRED_EXTRA:-}
+      done ;;
+    data:*:*:*) IFS=: read -r _ dom n secs <<< "$st"; gen_data "$dom" "$n" "$(cap "$secs")" || ok=0 ;;
+    cnn:*:*|diffusion:*:*)
+      IFS=: read -r kind dom minutes <<< "$st"; made+=("$kind:$dom")
+      # shellcheck disable=SC2086
+      TAIL=20 stage "$st" "$(left)" python3 -m experiments.train predictor="$kind" domain="$dom" \
+        max_minutes="$minutes" out=results/checkpoints results=results test_limit=128 \
+        ${EXTRA_TRAIN:-} || ok=0 ;;
+    *) echo "unknown stage $st (see the list at the top of experiments/device/run.sh)"; ok=0 ;;
+  esac
+done
+
+# The first job on a fresh machine (an empty results/device/jax_cache) is the cold-start measurement.
+jobs=$(find "$SWEEP" -name compile.json -newer "$stamp" -printf '%h\n' | sort)
+[ -z "$jobs" ] || python3 -m experiments.bench cold-start --from-job $jobs 2>&1 | tail -12
+if [ "${TABLE:-1}" != 0 ] && find "$SWEEP" -name store_meta.json -newer "$stamp" | grep -q .; then
+  python3 -m experiments.tables "$SWEEP" --out results/device/table1 --paper 2>&1 | tail -30
+fi
+pack
+[ "$ok" = 1 ]  # the exit status says whether every stage that ran succeeded

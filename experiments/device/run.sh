@@ -60,6 +60,7 @@ stage() {  # NAME CAP_S COMMAND...: one capped command, its tail and its time
 
 job() {  # NAME DIR N OVERRIDES...: one experiments.run job, its wall time in sweep_wall.txt
   local name=$1 dir=$2 n=$3 t0 rc; shift 3
+  if [ "$(left)" -lt 30 ]; then echo "skip $name: $(left) s left"; return 0; fi
   t0=$(date +%s)
   TAIL=6 stage "$name" "$(left)" python3 -m experiments.run hydra.mode=RUN n_scenes="$n" \
     batch_size="${BATCH:-200}" "$@" hydra.run.dir="$dir" hydra/job_logging=disabled

@@ -138,3 +138,10 @@ def test_a_sweep_stage_dry_runs_on_the_cpu_and_unpacks(tmp_path):
     assert u.returncode == 0, u.stderr
     assert (target / "results/tables/table1_sweep/pipes-chs/trials.parquet").is_file()
     assert not list((target / "results/bench").glob("*cpu-*"))  # a dry run's JSON stays out
+
+
+def test_a_job_past_the_deadline_is_skipped_not_recorded(tmp_path):
+    repo = _checkout(tmp_path)
+    r = _driver(repo, tmp_path / "out", "1", "sweep:pipes/chs")
+    assert r.returncode == 0 and "skip pipes/chs" in r.stdout
+    assert not (repo / "results/device/sweep_wall.txt").exists()

@@ -58,6 +58,18 @@ def config_error(field: str, value, need: str) -> ConfigError:
     return ConfigError(field, value, need)
 
 
+def is_int(v, low, high=None) -> bool:
+    """v is an int (not a bool) in [low, high] (high None: no upper bound)."""
+    return (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low
+            and (high is None or v <= high))
+
+
+def is_real(v, low, high=np.inf, open_low=False) -> bool:
+    """v is a finite number (not a bool) in [low, high], or (low, high] with open_low."""
+    ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
+    return ok and np.isfinite(v) and (v > low if open_low else v >= low) and v <= high
+
+
 def require(config, ok: bool, field: str, need: str) -> None:
     """Raise `config_error` for config.field unless ok (a settings dataclass's checks)."""
     if not ok:

@@ -57,23 +57,22 @@ import numpy as np
 
 import blindjax.robot as robot_lib
 from blindjax import errors
-from blindjax.contact import link_estimator
+from blindjax.contact import refinements
 from blindjax.contact.nnls import MAX_RAYS, cone_rays, dot_last, nnls
+from blindjax.contact.refinements import (
+    N_LINKS,
+    UNEXPLORED_PROBE_M,
+    check_signals,
+    link_prior,
+    load_link_estimator,
+    no_signals,
+)
 from blindjax.contracts import ContactEstimate, Execution
 from blindjax.robot import params
 from blindjax.world.grid import VoxelGrid, check_grid
 
-N_LINKS = 7  # link 0 (the static base) .. 6
 ESTIMATES = ("elite", "cluster")
-# 1.5 voxels (world.VOXEL_SIZE) outward. Measured on the loop's first contacts (CHS plans on
-# the geometric backend, 12 scenes a domain, paper preset, 2026-12-23): the true sample's own
-# voxel was known free in 12 of 12 contacts of each domain, still in 12/12 at 1 cm outward, in
-# 2/12 pipes and 3/12 shelf at 2 cm, in 0/12 and 1/12 at 3 cm; the probe still finds ~3/4 of
-# all samples' probes known free at 2 cm (89-91 % at 0), so the refinement keeps its bite.
-UNEXPLORED_PROBE_M = 0.03
-
-NO_SIGNALS = ("contact=cpf needs a backend with joint signals (backend=mjx); the geometric "
-              "backend records none")
+NO_SIGNALS = no_signals("cpf")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,39 +119,16 @@ class CPFConfig:
 
     def __post_init__(self):
         need = functools.partial(errors.require, self)
-
-        def whole(v, low, high=None):
-            return (isinstance(v, (int, np.integer)) and not isinstance(v, bool) and v >= low
-                    and (high is None or v <= high))
-
-        def real(v, low, high=np.inf, open_low=False):
-            ok = isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool)
-            return ok and np.isfinite(v) and (v > low if open_low else v >= low) and v <= high
-
+        whole, real = errors.is_int, errors.is_real
         need(whole(self.n_particles, 1), "n_particles", "an int >= 1")
-        need(real(self.mu, 0.0), "mu", "a number >= 0")
-        need(whole(self.n_rays, 3, MAX_RAYS), "n_rays", f"an int in [3, {MAX_RAYS}]")
         need(whole(self.iterations, 1), "iterations", "an int >= 1")
         need(real(self.motion_noise_m, 0.0, open_low=True), "motion_noise_m", "> 0 (m)")
         need(real(self.motion_noise_final_m, 0.0, open_low=True), "motion_noise_final_m",
              "> 0 (m)")
         need(real(self.tempering_start, 0.0, 1.0, open_low=True), "tempering_start", "in (0, 1]")
-        std = self.residual_std
-        need(isinstance(std, (tuple, list)) and len(std) == 6
-             and all(real(s, 0.0, open_low=True) for s in std), "residual_std",
-             "six positive numbers (Nm)")
-        object.__setattr__(self, "residual_std", tuple(float(s) for s in std))
-        need(whole(self.residual_samples, 1), "residual_samples", "an int >= 1")
         need(real(self.cluster_radius_m, 0.0, open_low=True), "cluster_radius_m", "> 0 (m)")
         need(self.estimate in ESTIMATES, "estimate", f"one of {', '.join(ESTIMATES)}")
-        need(isinstance(self.admissible, bool), "admissible", "a bool")
-        need(isinstance(self.unexplored, bool), "unexplored", "a bool")
-        need(real(self.unexplored_probe_m, 0.0), "unexplored_probe_m", ">= 0 (m)")
-        need(isinstance(self.link_estimator, bool), "link_estimator", "a bool")
-        need(isinstance(self.link_estimator_checkpoint, str), "link_estimator_checkpoint",
-             "a directory path ('' = the shipped checkpoint)")
-        need(real(self.link_estimator_floor, 0.0, 1.0, open_low=True), "link_estimator_floor",
-             "in (0, 1]")
+        refinements.check_settings(self, MAX_RAYS)
 
     def motion_noise(self) -> np.ndarray:
         """(iterations,) σ (m) of each update's perturbation, geometric from first to last."""
@@ -415,16 +391,10 @@ class CPFLocalizer:
 
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot, config: CPFConfig = CPFConfig()):
         self.grid, self.robot, self.config = grid, robot, config
-        self.link_estimator = None
-        if config.link_estimator:
-            self.link_estimator = link_estimator.load(config.link_estimator_checkpoint or None)
-        estimator = self.link_estimator
+        self.link_estimator = estimator = load_link_estimator(config)
 
         def one(q, qd, residual, key, known_free):
-            if estimator is None:
-                weights = jnp.ones(N_LINKS, jnp.float32)
-            else:
-                weights = estimator.link_weights(residual, q, config.link_estimator_floor)
+            weights = link_prior(estimator, residual, q, config.link_estimator_floor)
             return filter_estimate(robot, q, residual, key, qd if config.admissible else None,
                                    known_free if config.unexplored else None,
                                    grid if config.unexplored else None, weights, config)
@@ -433,14 +403,7 @@ class CPFLocalizer:
 
     def __call__(self, execution: Execution, known_free, keys) -> ContactEstimate:
         signals = execution.signals
-        if signals.residual.shape[-2] == 0:
-            raise ValueError(NO_SIGNALS)
-        window = signals.residual.shape[-2]
-        if self.link_estimator is not None and window < self.link_estimator.config.window:
-            raise ValueError(f"the link estimator reads {self.link_estimator.config.window} "
-                             f"residual samples; the backend's window has {window}")
-        for name in ("q", "qd", "residual"):
-            errors.check_finite(f"execution.signals.{name}", getattr(signals, name))
+        check_signals(self.name, signals, self.link_estimator)
         if self.config.unexplored:
             check_grid(self.grid, known_free, "known_free")
             known_free = jnp.asarray(known_free, bool) | jnp.asarray(execution.free, bool)

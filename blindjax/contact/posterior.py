@@ -29,23 +29,21 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import math
 
 import jax
 import jax.numpy as jnp
 
 import blindjax.robot as robot_lib
 from blindjax import errors
-from blindjax.contact import link_estimator
-from blindjax.contact.cpf import (
-    N_LINKS,
-    NO_SIGNALS,
-    UNEXPLORED_PROBE_M,
-    friction_cone_cost,
-    motion_direction,
-    refinement_masks,
-)
+from blindjax.contact import refinements
+from blindjax.contact.cpf import friction_cone_cost, motion_direction, refinement_masks
 from blindjax.contact.nnls import MAX_RAYS
+from blindjax.contact.refinements import (
+    UNEXPLORED_PROBE_M,
+    check_signals,
+    link_prior,
+    load_link_estimator,
+)
 from blindjax.contracts import ContactEstimate, Execution
 from blindjax.world.grid import VoxelGrid, check_grid
 
@@ -80,23 +78,11 @@ class PosteriorConfig:
 
     def __post_init__(self):
         need = functools.partial(errors.require, self)
-
-        need(math.isfinite(self.mu) and self.mu >= 0, "mu", ">= 0")
-        need(isinstance(self.n_rays, int) and 3 <= self.n_rays <= MAX_RAYS, "n_rays",
-             f"an int in [3, {MAX_RAYS}]")
-        std = self.residual_std
-        need(len(std) == 6 and all(math.isfinite(s) and s > 0 for s in std), "residual_std",
-             "six positive numbers (Nm)")
-        object.__setattr__(self, "residual_std", tuple(float(s) for s in std))
-        need(isinstance(self.residual_samples, int) and self.residual_samples >= 1,
-             "residual_samples", "an int >= 1")
-        need(math.isfinite(self.radius_m) and self.radius_m >= 0, "radius_m", ">= 0 (m)")
-        need(isinstance(self.top_k, int) and self.top_k >= 1, "top_k", "an int >= 1")
-        need(math.isfinite(self.unexplored_probe_m) and self.unexplored_probe_m >= 0,
-             "unexplored_probe_m", ">= 0 (m)")
+        refinements.check_settings(self, MAX_RAYS)
+        need(errors.is_real(self.radius_m, 0.0), "radius_m", ">= 0 (m)")
+        need(errors.is_int(self.top_k, 1), "top_k", "an int >= 1")
         for name in ("admissible_weight", "unexplored_weight"):
-            need(0.0 <= getattr(self, name) <= 1.0, name, "in [0, 1]")
-        need(0.0 < self.link_estimator_floor <= 1.0, "link_estimator_floor", "in (0, 1]")
+            need(errors.is_real(getattr(self, name), 0.0, 1.0), name, "in [0, 1]")
 
 
 def log_posterior(robot, q, qd, residual, known_free, grid, link_weights,
@@ -151,13 +137,10 @@ class PosteriorLocalizer:
     def __init__(self, grid: VoxelGrid, robot: robot_lib.Robot,
                  config: PosteriorConfig = PosteriorConfig()):
         self.grid, self.robot, self.config = grid, robot, config
-        self.link_estimator = (link_estimator.load(config.link_estimator_checkpoint or None)
-                               if config.link_estimator else None)
-        estimator = self.link_estimator
+        self.link_estimator = estimator = load_link_estimator(config)
 
         def one(q, qd, residual, known_free):
-            weights = (jnp.ones(N_LINKS, jnp.float32) if estimator is None
-                       else estimator.link_weights(residual, q, config.link_estimator_floor))
+            weights = link_prior(estimator, residual, q, config.link_estimator_floor)
             return estimate_one(robot, q, qd, residual, known_free, grid, weights, config)
 
         self._localize = jax.jit(jax.vmap(one))
@@ -165,15 +148,7 @@ class PosteriorLocalizer:
     def __call__(self, execution: Execution, known_free, keys) -> ContactEstimate:
         del keys  # deterministic
         signals = execution.signals
-        if signals.residual.shape[-2] == 0:
-            raise ValueError(NO_SIGNALS.replace("contact=cpf", "contact=posterior"))
-        if self.link_estimator is not None and \
-                signals.residual.shape[-2] < self.link_estimator.config.window:
-            raise ValueError(f"the link estimator reads {self.link_estimator.config.window} "
-                             f"residual samples; the backend's window has "
-                             f"{signals.residual.shape[-2]}")
-        for name in ("q", "qd", "residual"):
-            errors.check_finite(f"execution.signals.{name}", getattr(signals, name))
+        check_signals(self.name, signals, self.link_estimator)
         check_grid(self.grid, known_free, "known_free")
         known = jnp.asarray(known_free, bool) | jnp.asarray(execution.free, bool)
         est = self._localize(signals.q[:, -1], motion_direction(execution), signals.residual,

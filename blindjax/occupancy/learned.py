@@ -56,74 +56,70 @@ class DiffusionPredictorConfig:
             raise config_error("chunk", self.chunk, ">= 1")
 
 
-def _load(kind: str, domain: str, path):
-    shape = tuple(get_domain(domain).cabinet.unknown_shape)
-    path = ckpt.shipped_path(kind, domain) if path is None else path
-    model, meta = ckpt.load_model(path, kind, domain, shape)
-    return model, meta, shape
+class LearnedPredictor:
+    """A checkpointed network behind the protocol. `name` is also its checkpoint's kind; the
+    checkpoint is config.checkpoint (None: the one shipped for the domain), split once into
+    graph and state, with `forward` jitted over the state. A subclass says its forward pass,
+    `forward(model, x)` on (B, X', Y', Z') float32 partial maps, and `keyed`: whether it
+    also takes the call's keys, `forward(model, x, keys)`."""
+
+    informative = True
+    keyed = False
+
+    def __init__(self, domain: str, config):
+        self.config = config
+        self.shape = tuple(get_domain(domain).cabinet.unknown_shape)
+        path = config.checkpoint
+        if path is None:
+            path = ckpt.shipped_path(self.name, domain)
+        self.model, self.meta = ckpt.load_model(path, self.name, domain, self.shape)
+        graphdef, self._state = nnx.split(self.model)
+
+        @jax.jit
+        def predict(state, *inputs):
+            return self.forward(nnx.merge(graphdef, state), *inputs)
+
+        self._predict = predict
+
+    def __call__(self, partial_maps, keys):
+        got = tuple(partial_maps.shape[1:])
+        if partial_maps.ndim != 4 or got != self.shape:
+            raise ValueError(f"predictor {self.name!r} takes partial maps "
+                             f"(B, {', '.join(map(str, self.shape))}), "
+                             f"got {tuple(partial_maps.shape)}")
+        x = jnp.asarray(partial_maps, jnp.float32)
+        return self._predict(self._state, x, keys) if self.keyed else self._predict(self._state, x)
 
 
-def _check_input(name: str, partial_maps, shape) -> None:
-    got = tuple(partial_maps.shape[1:])
-    if partial_maps.ndim != 4 or got != shape:
-        raise ValueError(f"predictor {name!r} takes partial maps (B, {', '.join(map(str, shape))})"
-                         f", got {tuple(partial_maps.shape)}")
-
-
-def _known(partial_maps, estimate):
-    return reimpose_known(estimate, partial_maps == 0.0, partial_maps == 1.0)
-
-
-class CNNPredictor:
+class CNNPredictor(LearnedPredictor):
     """The 3D U-Net: one forward pass, sigmoid, known voxels re-imposed."""
 
     name = "cnn"
-    informative = True
 
     def __init__(self, domain: str, config: CNNConfig = CNNConfig()):
-        self.config = config
-        self.model, self.meta, self.shape = _load("cnn", domain, config.checkpoint)
-        graphdef, state = nnx.split(self.model)
+        super().__init__(domain, config)
 
-        @jax.jit
-        def predict(state, x):
-            model = nnx.merge(graphdef, state)
-            return _known(x, jax.nn.sigmoid(model(cnn_features(x))))
-
-        self._state, self._predict = state, predict
-
-    def __call__(self, partial_maps, keys):
-        del keys  # deterministic
-        _check_input(self.name, partial_maps, self.shape)
-        return self._predict(self._state, jnp.asarray(partial_maps, jnp.float32))
+    def forward(self, model, x):
+        estimate = jax.nn.sigmoid(model(cnn_features(x)))
+        return reimpose_known(estimate, x == 0.0, x == 1.0)
 
 
-class DiffusionPredictor:
+class DiffusionPredictor(LearnedPredictor):
     """The guided, known-region-reinforced DPM-Solver++(2M) sampler; the mean of n_samples."""
 
     name = "diffusion"
-    informative = True
+    keyed = True
 
     def __init__(self, domain: str, config: DiffusionPredictorConfig = DiffusionPredictorConfig()):
-        self.config = config
-        self.model, self.meta, self.shape = _load("diffusion", domain, config.checkpoint)
-        graphdef, state = nnx.split(self.model)
-        c = config
-
-        @jax.jit
-        def predict(state, x, keys):
-            model = nnx.merge(graphdef, state)
-            return sample_estimate(model, x, keys, n_samples=c.n_samples, steps=c.steps,
-                                   guidance=c.guidance, chunk=chunk_of(x.shape[0]))
-
-        self.chunk = c.chunk if c.chunk is not None else (
+        super().__init__(domain, config)
+        self.chunk = config.chunk if config.chunk is not None else (
             1 if jax.default_backend() == "cpu" else 4)
 
-        def chunk_of(b: int) -> int:
-            return max(d for d in range(1, min(self.chunk, b) + 1) if b % d == 0)
+    def _chunk_of(self, b: int) -> int:
+        """The largest divisor of the batch b up to `chunk`: the scenes sampled together."""
+        return max(d for d in range(1, min(self.chunk, b) + 1) if b % d == 0)
 
-        self._state, self._predict = state, predict
-
-    def __call__(self, partial_maps, keys):
-        _check_input(self.name, partial_maps, self.shape)
-        return self._predict(self._state, jnp.asarray(partial_maps, jnp.float32), keys)
+    def forward(self, model, x, keys):
+        c = self.config
+        return sample_estimate(model, x, keys, n_samples=c.n_samples, steps=c.steps,
+                               guidance=c.guidance, chunk=self._chunk_of(x.shape[0]))

@@ -11,20 +11,27 @@ from blindjax.world.grid import VoxelGrid, check_grid
 
 NO_OBSTACLE = 1e3
 _INF = 1 << 29
-_CHUNK_ELEMENTS = 1 << 24
 
 
 def _min_convolve(f: jax.Array) -> jax.Array:
-    """out[i, ...] = min_j f[j, ...] + (i - j)^2 along axis 0 (int32, O(N^2) per line)."""
+    """out[i, ...] = min_j f[j, ...] + (i - j)^2 along axis 0 (int32, O(N^2) per line).
+
+    One elementwise minimum per offset d = i - j (a loop of 2N - 1 steps over f padded with
+    _INF) rather than one reduction over j for each i: the same integers. XLA's GPU compiler
+    took 77 s over the batched reduction (H100, 200 scenes of 64 x 64 x 48, 2026-12-24); the
+    loop's body is one elementwise fusion. On 2 CPU cores it is also faster (2.1 s against
+    2.8 s for 8 scenes x 6 levels).
+    """
     n = f.shape[0]
-    j = jnp.arange(n, dtype=jnp.int32)
+    pad = jnp.full((n - 1,) + f.shape[1:], _INF, jnp.int32)
+    padded = jnp.concatenate([pad, f, pad])
 
-    def row(i):
-        off = (i - j) ** 2
-        return jnp.min(f + off.reshape((n,) + (1,) * (f.ndim - 1)), axis=0)
+    def offset(k, out):
+        d = k - (n - 1)
+        shifted = jax.lax.dynamic_slice_in_dim(padded, n - 1 - d, n, axis=0)  # f[i - d]
+        return jnp.minimum(out, shifted + d * d)
 
-    batch = max(1, min(n, _CHUNK_ELEMENTS // max(1, f.size)))
-    return jax.lax.map(row, j, batch_size=batch)
+    return jax.lax.fori_loop(0, 2 * n - 1, offset, f)
 
 
 def squared_index_distance(occupancy: jax.Array) -> jax.Array:

@@ -12,7 +12,7 @@ Every estimator variant (the particle filter, `contact=cpf`, and the exhaustive 
 `contact=posterior`; each with no refinement, each refinement alone, and all three) runs on the
 same contacts. Reported per variant, overall and per true link: the fraction within 4 cm (the
 paper's measure: 73 % on the real UR10e) and 2 cm, the median error and the fraction on the
-true link. Beside them, for the posterior, its ceilings (`experiments.contact_bounds`: told
+true link. Beside them, for the posterior, its ceilings (`experiments.runner.contact_bounds`: told
 the true link, with a perfect decision among its candidates; diagnostics that read the truth
 on purpose, in the record's `bounds`). The residual noise model is stated in the record: the posterior's Σ is fitted on
 the observer's free-motion residual (`contact.posterior.FITTED_RESIDUAL_STD`), the filter's is
@@ -74,10 +74,10 @@ from blindjax.planning.search import SearchSettings
 from blindjax.sim import MjxBackend
 from blindjax.world import VoxelGrid, certified_free, swept_margin
 from blindjax.world import scenes as scene_lib
-from experiments.contact_bounds import bound_errors, refinement_reach, summarize_bounds
 from experiments.runner.app import compose, launch, one_line_errors, value
 from experiments.runner.bench_io import device_name, slug
 from experiments.runner.config import CONFIG_DIR, SettingError, domain_config_of
+from experiments.runner.contact_bounds import bound_errors, refinement_reach, summarize_bounds
 
 OUT = Path("results/contact")
 SOURCES = ("loop", "uniform", "mjx")

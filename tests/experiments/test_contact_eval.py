@@ -20,15 +20,15 @@ from blindjax.errors import ConfigError
 from blindjax.world import certified_free
 from blindjax.world.scenes import PipesConfig
 from experiments import contact_eval as ce
-from experiments.contact_bounds import (
+from experiments.runner.app import compose
+from experiments.runner.config import CONTACT_EVAL_KEYS
+from experiments.runner.contact_bounds import (
     BOUNDS,
     REACH,
     bound_errors,
     refinement_reach,
     summarize_bounds,
 )
-from experiments.runner.app import compose
-from experiments.runner.config import CONTACT_EVAL_KEYS
 
 ROBOT = R.ur10e()
 

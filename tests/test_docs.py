@@ -54,6 +54,8 @@ SKIPPED = {
     "exist; tests/experiments/test_device.py dry-runs a stage on the CPU)",
     r"^bash experiments/device/unpack\.sh ": "needs the archives a device call sent back "
     "(tests/experiments/test_device.py unpacks made-up ones)",
+    r"^(echo /\.snap/|cd \.snap|ln -sfn \.\./\.whl)": "the device call's snapshot: it writes "
+    ".git/info/exclude and .snap/ of this checkout",
 }
 
 # Argparse tools that also run here as written (CPU, seconds) when every path they read exists:

@@ -32,8 +32,11 @@ made=()  # data:DOMAIN and KIND:DOMAIN of the data sets and checkpoints this cal
 pack() {  # everything back in $OUT (files come back only under 16 MiB each)
   kill "$copier" 2>/dev/null
   fresh
-  tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache results/bench results/device \
-    results/contact results/predictors results/figures/predictor_* 2>/dev/null
+  # only what this call wrote: the checkout's committed results must not travel back over newer ones
+  find results/bench results/contact results/predictors results/figures -type f -newer "$stamp" \
+    > "$stamp.made" 2>/dev/null
+  tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache results/device \
+    -T "$stamp.made" 2>/dev/null
   tar czf "$OUT/jax_cache.tgz" results/device/jax_cache 2>/dev/null
   [ "$(stat -c %s "$OUT/jax_cache.tgz")" -lt 16000000 ] \
     || { echo "jax_cache.tgz over 16 MB: left"; rm "$OUT/jax_cache.tgz"; }

@@ -37,7 +37,7 @@
 #                           resuming from results/device/train on a warm machine
 # At the end: each sweep job's compile record (compile.json) into
 # results/bench/cold_start_<device>.json, Table I of the sweep jobs (TABLE=0: not), and the
-# packing: bench and contact JSON loose in $OUT as they are written, results.tgz (bench,
+# packing: bench and contact JSON loose in $OUT as they are written, results.tgz (what it wrote of bench,
 # device, contact and predictor results), jax_cache.tgz, ckpt_KIND_DOMAIN.tgz, data_DOMAIN.tgz.
 # Back here: bash experiments/device/unpack.sh FILES_AT. A CPU dry run of the exact stages:
 # SKIP_WHEELS=1 OUT=/tmp/dry N=2 BATCH=2 bash experiments/device/run.sh 600 sweep:pipes/chs

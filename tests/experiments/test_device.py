@@ -123,6 +123,7 @@ def test_a_bare_call_names_its_usage(tmp_path):
 @pytest.mark.slow
 def test_a_sweep_stage_dry_runs_on_the_cpu_and_unpacks(tmp_path):
     repo = _checkout(tmp_path)
+    _write(repo / "results/bench/world_nvidia-h100.json", "{}")  # committed before the call
     out = tmp_path / "out"
     r = _driver(repo, out, "600", "sweep:pipes/chs", N="1", BATCH="1")
     assert r.returncode == 0, r.stdout + r.stderr
@@ -132,6 +133,8 @@ def test_a_sweep_stage_dry_runs_on_the_cpu_and_unpacks(tmp_path):
     assert "results/device/sweep/pipes-chs/trials.parquet" in names
     assert "results/device/sweep/pipes-chs/compile.json" in names
     assert any(n.startswith("results/device/table1") for n in names)
+    assert "results/bench/world_nvidia-h100.json" not in names  # a shipped file stays here
+    assert any(n.startswith("results/bench/cold_start_cpu-") for n in names)  # this call's
     target = tmp_path / "target"
     target.mkdir()
     u = _unpack(target, out)

@@ -8,6 +8,7 @@ re-imposes them again).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import jax
 import jax.numpy as jnp
@@ -21,12 +22,32 @@ from blindjax.occupancy.unet import cnn_features
 from blindjax.world.scenes import get_domain
 
 
+# XLA's GPU autotuner, kept on for the networks where the entry points turn it off for the
+# planner (experiments.runner.compiling): on a cold H100 (2026-12-24, results/bench/autotune/)
+# level 0 made the CNN 14x and the diffusion estimate 17x slower (B = 200 CNN call 36 -> 525
+# ms) for 25 s less compiling.
+NETWORK_AUTOTUNE_LEVEL = 4
+
+
+def check_autotune_level(level) -> None:
+    if level is not None and (isinstance(level, bool) or not isinstance(level, int)
+                              or not 0 <= level <= 4):
+        raise config_error("autotune_level", level,
+                           "an XLA GPU autotune level 0..4, or None (XLA_FLAGS decides)")
+
+
 @dataclasses.dataclass(frozen=True)
 class CNNConfig:
     """checkpoint: directory of a checkpoint (`blindjax.occupancy.checkpoint`); None = the one
-    shipped for the domain, results/checkpoints/cnn/<domain>."""
+    shipped for the domain, results/checkpoints/cnn/<domain>. autotune_level: XLA's GPU
+    autotune level for the network's compile (default 4, XLA's own, whatever XLA_FLAGS says for
+    the rest; None: XLA_FLAGS decides). A CPU ignores it."""
 
     checkpoint: str | None = None
+    autotune_level: int | None = NETWORK_AUTOTUNE_LEVEL
+
+    def __post_init__(self):
+        check_autotune_level(self.autotune_level)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -37,15 +58,17 @@ class DiffusionPredictorConfig:
     chunk: scenes sampled together (2 × n_samples × chunk grids per guided network call;
     the largest divisor of the batch up to it is used). Estimates do not depend on it.
     None: 4 on an accelerator, 1 on the CPU (at the shipped widths 4 × 100 grids a call
-    exceed a 24 GB machine and XLA aborts the process)."""
+    exceed a 24 GB machine and XLA aborts the process). autotune_level: as CNNConfig's."""
 
     checkpoint: str | None = None
     n_samples: int = 50
     steps: int = 10
     guidance: float = 2.0
     chunk: int | None = None
+    autotune_level: int | None = NETWORK_AUTOTUNE_LEVEL
 
     def __post_init__(self):
+        check_autotune_level(self.autotune_level)
         if self.n_samples < 1:
             raise config_error("n_samples", self.n_samples, ">= 1")
         if self.steps < 1:
@@ -74,8 +97,10 @@ class LearnedPredictor:
             path = ckpt.shipped_path(self.name, domain)
         self.model, self.meta = ckpt.load_model(path, self.name, domain, self.shape)
         graphdef, self._state = nnx.split(self.model)
+        level = config.autotune_level
+        options = None if level is None else {"xla_gpu_autotune_level": level}  # a CPU ignores it
 
-        @jax.jit
+        @functools.partial(jax.jit, compiler_options=options)
         def predict(state, *inputs):
             return self.forward(nnx.merge(graphdef, state), *inputs)
 

@@ -3,7 +3,7 @@ B = 1 and per scene at B = 200, and training throughput (samples/s) of both mode
 
     python -m experiments.bench predictors [--domain pipes] [--fresh] [--batches 1,200]
         [--diffusion-batches 1,200] [--n-samples 50] [--steps 10] [--chunk 4]
-        [--train-batch 32] [--repeats 5] [--out results/bench]
+        [--train-batch 32] [--repeats 5] [--network-autotune-level 4|none] [--out results/bench]
 
 Loads the shipped checkpoints (what the loop runs); --fresh times untrained models of the
 training defaults' architecture instead (`experiments.runner.training.model_config`). Each figure is the
@@ -25,6 +25,7 @@ import numpy as np
 from blindjax import occupancy
 from blindjax.occupancy import checkpoint as ckpt
 from blindjax.occupancy.kinds import KINDS
+from blindjax.occupancy.learned import NETWORK_AUTOTUNE_LEVEL
 from blindjax.world.scenes import get_domain
 from experiments.runner import training as train
 from experiments.runner.compiling import CompileLog, autotune_level
@@ -76,7 +77,9 @@ def _measure(args, shape, record: dict) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         paths = (_fresh_checkpoints(Path(tmp), args.domain, shape) if args.fresh else
                  {k: ckpt.shipped_path(k, args.domain) for k in KINDS})
-        cnn = occupancy.CNNPredictor(args.domain, occupancy.CNNConfig(checkpoint=str(paths["cnn"])))
+        level = args.network_autotune_level
+        cnn = occupancy.CNNPredictor(args.domain, occupancy.CNNConfig(checkpoint=str(paths["cnn"]),
+                                                                      autotune_level=level))
         for b in (int(v) for v in args.batches.split(",") if v):
             x, keys = _maps(b, shape), jax.random.split(jax.random.key(0), b)
             dt = _time(lambda x=x, keys=keys: cnn(x, keys), args.repeats)
@@ -84,7 +87,8 @@ def _measure(args, shape, record: dict) -> None:
             print(json.dumps({"cnn": b, **record["cnn"][f"B={b}"]}), flush=True)
         cfg = occupancy.DiffusionPredictorConfig(checkpoint=str(paths["diffusion"]),
                                                  n_samples=args.n_samples, steps=args.steps,
-                                                 guidance=args.guidance, chunk=args.chunk)
+                                                 guidance=args.guidance, chunk=args.chunk,
+                                                 autotune_level=level)
         diff = occupancy.DiffusionPredictor(args.domain, cfg)
         for b in (int(v) for v in args.diffusion_batches.split(",") if v):
             x, keys = _maps(b, shape), jax.random.split(jax.random.key(0), b)
@@ -109,7 +113,14 @@ def add_arguments(ap):
     ap.add_argument("--chunk", type=int, default=4)
     ap.add_argument("--train-batch", type=int, default=32)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--network-autotune-level", type=_level, default=NETWORK_AUTOTUNE_LEVEL,
+                    help="the predictors' compile level (occupancy.learned; 'none': XLA_FLAGS "
+                         "decides); training steps follow XLA_FLAGS")
     ap.add_argument("--out", default=str(ckpt.REPO_ROOT / "results" / "bench"))
+
+
+def _level(text: str) -> int | None:
+    return None if text.lower() == "none" else int(text)
 
 
 def run(args) -> int:
@@ -119,6 +130,7 @@ def run(args) -> int:
               "domain": args.domain, "grid": list(shape), "fresh_models": args.fresh,
               "n_samples": args.n_samples, "steps": args.steps, "guidance": args.guidance,
               "chunk": args.chunk, "xla_gpu_autotune_level": autotune_level(),
+              "network_autotune_level": args.network_autotune_level,
               "cnn": {}, "diffusion": {}, "train_samples_per_s": {}}
     with CompileLog() as log:
         _measure(args, shape, record)

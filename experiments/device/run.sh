@@ -27,7 +27,8 @@
 #   autotune:DOMAIN/PLANNER an AT_SCENES (8) job with XLA's autotuner back on
 #                           (--xla_gpu_autotune_level=4), no cache, into results/device/autotune/,
 #                           to compare scene by scene with the default's first 8
-#   autotune-predictors     the predictor benchmark at autotune levels 4 and 0 (PRED_EXTRA)
+#   autotune-predictors     the predictor benchmark per AT_RUNS (default "4:none 0:none 0:4",
+#                           XLA_FLAGS' level:the networks' level, none: XLA_FLAGS'; PRED_EXTRA)
 #   data:DOMAIN:N:SECONDS   gen_data with N training samples (val/test N/16), cut at SECONDS;
 #                           N=auto: a probe (PROBE_S, 300 s) measures samples/s and N is what
 #                           fits 85 % of SECONDS (whole shards of 2048, DATA_MIN..DATA_MAX);
@@ -179,12 +180,12 @@ for st in "$@"; do
         n_scenes="${AT_SCENES:-8}" batch_size="${AT_SCENES:-8}" \
         hydra.run.dir="results/device/autotune/$d-$p" hydra/job_logging=disabled ;;
     autotune-predictors)
-      for level in 4 0; do
+      for run in ${AT_RUNS:-4:none 0:none 0:4}; do  # XLA_FLAGS level : the networks' level
         # shellcheck disable=SC2086
-        stage "predictors autotune $level" 150 env -u JAX_COMPILATION_CACHE_DIR \
-          XLA_FLAGS=--xla_gpu_autotune_level=$level python3 -m experiments.bench predictors \
-          --batches 1,200 --diffusion-batches 1 --repeats 3 --out "results/device/autotune/at$level" \
-          ${PRED_EXTRA:-}
+        stage "predictors autotune $run" 150 env -u JAX_COMPILATION_CACHE_DIR \
+          XLA_FLAGS=--xla_gpu_autotune_level=${run%%:*} python3 -m experiments.bench predictors \
+          --batches 1,200 --diffusion-batches 1 --repeats 3 --network-autotune-level "${run#*:}" \
+          --out "results/device/autotune/at${run/:/-net}" ${PRED_EXTRA:-}
       done ;;
     data:*:*:*) IFS=: read -r _ dom n secs <<< "$st"; gen_data "$dom" "$n" "$(cap "$secs")" || ok=0 ;;
     cnn:*:*|diffusion:*:*)

@@ -142,3 +142,21 @@ def test_diffusion_settings_are_validated():
 
 def test_default_checkpoint_is_the_shipped_one_of_the_domain():
     assert ckpt.shipped_path("cnn", "shelf").parts[-3:] == ("checkpoints", "cnn", "shelf")
+
+
+@pytest.mark.parametrize("config", [occupancy.CNNConfig, occupancy.DiffusionPredictorConfig])
+@pytest.mark.parametrize("level", [-1, 5, 2.0, "4"])
+def test_network_autotune_level_is_validated(config, level):
+    with pytest.raises(ConfigError, match="autotune_level"):
+        config(autotune_level=level)
+
+
+def test_network_autotune_level_leaves_cpu_estimates_unchanged(cnn_dir):
+    """The level is a GPU compile option; a CPU estimate is the same with it or without."""
+    path, _ = cnn_dir
+    x = _maps()
+    est = {level: np.asarray(occupancy.CNNPredictor(
+        "pipes", occupancy.CNNConfig(checkpoint=str(path), autotune_level=level))(x, None))
+        for level in (4, 0, None)}
+    np.testing.assert_array_equal(est[4], est[None])
+    np.testing.assert_array_equal(est[0], est[None])

@@ -337,8 +337,12 @@ class Loop:
         truth: what a predictor that `needs_truth` reads (`predictor.truth_of(scenes)`); it is
         required for such a predictor and refused for any other.
         progress(iteration, stats) is called after every iteration; stats: `active` (scenes
-        that entered it), `plan_s` (the batched plan's wall time), `plan_failed` (scenes whose
-        search timed out, filled its table or proved no path) and `iter_s` (its wall time).
+        that entered it), `ended` (scenes whose trial has ended, this iteration's included),
+        `plan_failed` (scenes whose search timed out, filled its table or proved no path),
+        `expansions` (each entering scene's, in scene order),
+        the wall times of the iteration's stages, `pred_s`, `levels_s` (the cost levels of Ŵ),
+        `plan_s` (the batched plan, `levels_s` included), `exec_s`, `localize_s`, `update_s`
+        (0 where no plan was found), and `iter_s`, the iteration's wall time.
         """
         if self.needs_truth != (truth is not None):
             raise ValueError(
@@ -351,7 +355,7 @@ class Loop:
         if truth is not None and self.mesh is not None:
             truth = shard_scenes(_pad_scenes(truth, b), self.mesh)
         seeds = np.concatenate([seeds, np.repeat(seeds[-1:], b - b_in)])
-        m, belief = self._run(task, world, seeds, progress, truth)
+        m, belief = self._run(task, world, seeds, progress, truth, b_in)
         m = {k: v[:b_in] for k, v in m.items()}
         belief = jax.tree.map(lambda x: x[:b_in], belief)
         return (m, belief) if return_belief else m
@@ -373,9 +377,11 @@ class Loop:
         jax.block_until_ready(est.point)
         return est
 
-    def _run(self, task: Task, world, seeds: np.ndarray, progress, truth=None):
+    def _run(self, task: Task, world, seeds: np.ndarray, progress, truth=None, n_real=None):
+        """n_real: the scenes before the mesh's padding (the ended count's)."""
         cfg = self.config
         b = task.q_start.shape[0]
+        n_real = b if n_real is None else n_real
         belief = self.init_belief(task)
         unknown = task.unknown
         m = {k: np.zeros(b) for k in ("plan_s", "plan_wall_s", "exec_s", "pred_s",
@@ -414,7 +420,8 @@ class Loop:
             pred_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(it_keys, 1)
             belief = self.predict(belief, unknown, pred_keys, truth)
             jax.block_until_ready(belief.estimate)
-            m["pred_s"][active] += (time.perf_counter() - t) / n_active
+            pred_s = time.perf_counter() - t
+            m["pred_s"][active] += pred_s / n_active
             t = time.perf_counter()
             belief = self.with_levels(belief)
             jax.block_until_ready(belief.data.level_dist)
@@ -425,20 +432,25 @@ class Loop:
             m["plan_s"][active] += plan_wall / n_active
             m["plan_wall_s"][active] += plan_wall
             m["expansions"][active] += np.asarray(result.expansions)[active]
+            entered = active.copy()
             m["num_iters"][active] += 1
             found = active & (status == search.FOUND)
             for code, name in _FAILURE_OF_STATUS:
                 hit = active & (status == code)
                 failure[hit] = name
                 active &= ~hit
-            stats = {"active": n_active, "plan_s": plan_wall,
-                     "plan_failed": n_active - int(found.sum())}
+            stats = {"active": n_active, "plan_failed": n_active - int(found.sum()),
+                     "expansions": np.asarray(result.expansions)[:n_real][entered[:n_real]],
+                     "pred_s": pred_s, "levels_s": prep, "plan_s": plan_wall, "exec_s": 0.0,
+                     "localize_s": 0.0, "update_s": 0.0}
             if not found.any():
-                _report(progress, it, stats, t_iter)
+                _report(progress, it, stats, t_iter, n_real - int(active[:n_real].sum()))
                 continue
+            t = time.perf_counter()
             q_path, n_vert = self.paths(task, belief, result)
             ex = self.executor(q_path, n_vert, world, it_keys)
             m["exec_s"][found] += np.asarray(ex.exec_s)[found] + self.executor.iteration_overhead_s
+            stats["exec_s"] = time.perf_counter() - t
             m["path_length"][found] += np.asarray(ex.path_length)[found]
             contact = np.asarray(ex.contact) & found
             m["num_contacts"][contact] += 1
@@ -446,15 +458,19 @@ class Loop:
                 truth = self.predictor.observe(truth, jnp.asarray(contact), ex.truth.contact_point)
             t = time.perf_counter()
             est = self._localize(ex, belief.free, it_keys)
+            stats["localize_s"] = time.perf_counter() - t
             if contact.any():  # the paper's Contact Est. (s): the localizer's time per contact
-                m["contact_s"][contact] += (time.perf_counter() - t) / int(contact.sum())
+                m["contact_s"][contact] += stats["localize_s"] / int(contact.sum())
             reached = found & np.asarray(ex.reached)
             m["success"][reached] = True
+            t = time.perf_counter()
             belief = self._update(belief, ex, est, result.path, it_keys,
                                   jnp.asarray(found & ~reached),
                                   jnp.broadcast_to(unknown, (b,) + unknown.shape))
+            jax.block_until_ready(belief.free)
+            stats["update_s"] = time.perf_counter() - t
             active &= ~reached
-            _report(progress, it, stats, t_iter)
+            _report(progress, it, stats, t_iter, n_real - int(active[:n_real].sum()))
         failure[active] = "max_iters"
         m["failure"] = failure
         m["num_marked"] = np.asarray(belief.n_marked, np.int32)
@@ -462,9 +478,9 @@ class Loop:
         return m, belief
 
 
-def _report(progress, it: int, stats: dict, t_iter: float) -> None:
+def _report(progress, it: int, stats: dict, t_iter: float, ended: int) -> None:
     if progress is not None:
-        progress(it, dict(stats, iter_s=time.perf_counter() - t_iter))
+        progress(it, dict(stats, ended=ended, iter_s=time.perf_counter() - t_iter))
 
 
 def _z_of_path(path_z, ex):

@@ -10,6 +10,7 @@ results/bench/<what>_<device>.json, naming the device, the jax version and its s
     python -m experiments.bench predictors [--batches 1,200 --fresh]   CNN and diffusion, training
     python -m experiments.bench cold-start [--scenes 2 | --from-job DIR...]   first plan, compiles
     python -m experiments.bench shard      [--scenes 8]   a device mesh gives the unsharded trials
+    python -m experiments.bench breakdown  [--scenes 8 | --from-trials DIR...]   stage times, lane use
 
 `python -m experiments.bench NAME --help` lists a subcommand's options. Timings exclude
 compilation (one warm-up call per shape) and take the median of repeats, synchronising on the
@@ -53,6 +54,8 @@ COMMANDS = {
                           "a job's first plan and its compile seconds, on an empty cache"),
     "shard": Command("experiments.benchmarks.shard",
                      "scenes split across a device mesh give the unsharded trials"),
+    "breakdown": Command("experiments.benchmarks.breakdown",
+                         "a job's wall time by stage and iteration, and its lane utilization"),
 }
 
 

@@ -207,6 +207,19 @@ def test_progress_reports_every_iteration(chs_run_progress):
     assert [it for it, _ in calls] == list(range(int(m["num_iters"].max())))
     assert calls[0][1]["active"] == 3 and calls[0][1]["plan_failed"] == 0
     assert all(st["plan_s"] > 0 and st["iter_s"] >= st["plan_s"] for _, st in calls)
+    stages = ("pred_s", "plan_s", "exec_s", "localize_s", "update_s")
+    assert all(sum(st[k] for k in stages) <= st["iter_s"] and st["levels_s"] <= st["plan_s"]
+               for _, st in calls)
+
+
+def test_progress_counts_trials_as_they_end(chs_run_progress):
+    """After iteration it, the trials that ended are those the metrics say took <= it + 1
+    iterations (one still running at the iteration cap has not ended yet)."""
+    m, _, calls = chs_run_progress
+    capped = np.asarray(m["failure"]) == "max_iters"
+    for it, st in calls:
+        assert st["ended"] == int(((m["num_iters"] <= it + 1) & ~capped).sum()), it
+    assert calls[-1][1]["ended"] == int((~capped).sum())
 
 
 def robot_voxels_brute(q) -> np.ndarray:

@@ -272,19 +272,27 @@ def _run_todo(spec: RunSpec, store: TrialStore, todo: list[int], progress: bool,
         label = f"{spec.domain}/{spec.planner.name}+{spec.predictor.name}"
         with tqdm(total=spec.n_scenes, initial=spec.n_scenes - len(todo), desc=label,
                   unit="scene", disable=not progress) as bar:
-            def report(it, st):
+            shown = [0, 0]  # trials of this batch the bar counts, the batch's size
+
+            def report(it, st):  # the bar counts a batch's trials as they end
                 log.mark("first_plan_s")  # the first iteration's plan has returned
-                bar.set_postfix(iteration=it + 1, active=st["active"],
-                                plan_s=f"{st['plan_s']:.2f}", plan_failed=st["plan_failed"])
+                grow = max(0, min(st["ended"], shown[1]) - shown[0])
+                shown[0] += grow
+                bar.set_postfix(iteration=it + 1, working=f"{shown[1] - shown[0]}/{shown[1]}",
+                                plan_s=f"{st['plan_s']:.2f}", plan_failed=st["plan_failed"],
+                                refresh=grow == 0)
+                if grow:
+                    bar.update(grow)
             batch_size = 1 if spec.scene is not None else spec.batch_size
             for k in range(0, len(todo), batch_size):
                 batch = todo[k:k + batch_size]
+                shown[:] = [0, len(batch)]
                 if spec.scene is not None:
                     rows, ended = job.run_hardware_trial(batch[0], progress=report)
                 else:
                     rows = job.run_batch(batch, progress=report)
                 store.append(rows)
-                bar.update(len(batch))
+                bar.update(len(batch) - shown[0])
                 if ended is not None:
                     raise ended
     except BaseException as err:

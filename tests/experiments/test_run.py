@@ -1,6 +1,8 @@
 """The Hydra runner end to end on the fast `empty` domain: rows, resume, determinism, errors."""
 
+import contextlib
 import dataclasses
+import io
 import json
 import os
 import signal
@@ -36,11 +38,25 @@ def rows(path):
     return sorted(table, key=lambda r: r["scene_index"])
 
 
+BAR = {}  # the first run's progress bar, as printed
+
+
 @pytest.fixture(scope="module")
 def first_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("job")
-    R.run_job(spec_for(out, "n_scenes=3", "batch_size=2"), progress=False)
+    with contextlib.redirect_stderr(io.StringIO()) as err:
+        R.run_job(spec_for(out, "n_scenes=3", "batch_size=2"), progress=True)
+    BAR["frames"] = [f.strip() for f in err.getvalue().replace("\n", "\r").split("\r") if "|" in f]
     return out
+
+
+def test_the_bar_counts_trials_as_they_end(first_run):
+    """Each scene of the empty domain ends in its first iteration: the bar counts the batch's
+    trials then, with no lane left working, before the batch returns."""
+    frames = BAR["frames"]
+    first = next(f for f in frames if "iteration=1" in f)
+    assert "2/3" in first and "working=0/2" in first, first
+    assert "3/3" in frames[-1] and "working=0/1" in frames[-1], frames[-1]
 
 
 def test_a_job_writes_one_row_per_scene(first_run):

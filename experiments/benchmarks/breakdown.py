@@ -1,0 +1,158 @@
+"""Where a Table I job's wall time goes, iteration by iteration, and how much of its batch works.
+
+    python -m experiments.bench breakdown [--domain pipes --planner chs --predictor none]
+        [--scenes 8] [OVERRIDE ...]
+    python -m experiments.bench breakdown --from-trials DIR [DIR ...]
+
+The first form runs one `experiment=table1` batch of --scenes scenes (the deterministic plan
+budget; OVERRIDEs are Hydra's, e.g. `loop.max_iters=5`) through the runner's Job, after one
+warm-up batch of the same size that compiles everything, and records for every iteration the
+lanes that entered it and the wall seconds of its stages: predict, Ŵ's cost levels, the plan,
+execution, localization, the belief update, and `host_s`, the iteration's wall time less its
+stages. Writes results/bench/breakdown_<device>.json.
+
+The second reads the trials of jobs that ran (e.g. `results/tables/table1_sweep/*`, trials and
+config.yaml) and writes results/bench/lane_utilization.json: per job, the lanes active in
+each iteration of each batch.
+
+Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
+is still running) over all lane-iterations of the lock-step batches (B x the iterations each
+batch ran). It depends only on the trials' iteration counts, not on the machine. The first form
+also gives `plan_lane_share`, the same inside the plan calls: the lanes' expansions over the
+slowest lane's times the lanes that entered (a plan call lasts as long as its slowest lane).
+"""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from experiments.runner.bench_io import OUT, device_name, write_bench
+from experiments.runner.config import CONFIG_DIR, to_spec
+from experiments.runner.job import Job
+
+STAGES = ("pred_s", "levels_s", "plan_s", "exec_s", "localize_s", "update_s")
+
+
+def lane_utilization(iterations_per_batch: list[np.ndarray]) -> dict:
+    """Useful over all lane-iterations of lock-step batches, from each batch's trials' counts."""
+    useful = sum(int(n.sum()) for n in iterations_per_batch)
+    total = sum(len(n) * int(n.max(initial=0)) for n in iterations_per_batch)
+    return {"useful_lane_iterations": useful, "lane_iterations": total,
+            "lane_utilization": round(useful / total, 4) if total else None}
+
+
+def active_per_iteration(n_iters: np.ndarray) -> list[int]:
+    """Lanes still running in iterations 1, 2, ... of one batch."""
+    return [int((n_iters >= i).sum()) for i in range(1, int(n_iters.max(initial=0)) + 1)]
+
+
+def _batch_size(job_dir: Path, n: int) -> int:
+    config = job_dir / "config.yaml"
+    if not config.exists():
+        config = job_dir / ".hydra" / "config.yaml"
+    if not config.exists():
+        return n  # one batch: what a job without its config most likely ran
+    return int(OmegaConf.load(config).get("batch_size") or n)
+
+
+def from_trials(job_dirs: list[Path]) -> dict:
+    jobs, batches_all = {}, []
+    for job_dir in job_dirs:
+        trials = job_dir / "trials.parquet"
+        if not trials.exists():
+            raise SystemExit(f"error: {job_dir} holds no trials.parquet")
+        rows = sorted(pq.read_table(trials).to_pylist(), key=lambda r: r["scene_index"])
+        n_iters = np.asarray([r["num_iters"] for r in rows], np.int64)
+        b = _batch_size(job_dir, len(rows))
+        batches = [n_iters[k:k + b] for k in range(0, len(n_iters), b)]
+        batches_all += batches
+        device = None
+        record = job_dir / "compile.json"
+        if record.exists():
+            device = json.loads(record.read_text()).get("device")
+        first = rows[0]
+        jobs[str(job_dir).rstrip("/")] = {
+            "job": f"{first['domain']}/{first['planner']}+{first['predictor']}",
+            "device": device, "trials": len(rows), "batch_size": b,
+            **lane_utilization(batches),
+            "active_per_iteration": [active_per_iteration(n) for n in batches]}
+    return {"jobs": jobs, "all_jobs": lane_utilization(batches_all),
+            "note": "lane_utilization: useful lane-iterations (trial still running) over all "
+                    "lane-iterations of lock-step batches; from the trials' num_iters alone"}
+
+
+def spec_of(args, out_dir: Path):
+    with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=[
+            "experiment=table1", f"domain={args.domain}", f"planner={args.planner}",
+            f"predictor={args.predictor}", f"n_scenes={2 * args.scenes}",
+            f"batch_size={args.scenes}", *args.overrides])
+    return to_spec(cfg, output_dir=str(out_dir))
+
+
+def measure(args) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        job = Job(spec_of(args, Path(tmp)))
+        job.run_batch(list(range(args.scenes)))  # compiles every shape (the same batch size)
+        per_iter = []
+
+        def record(it, st):
+            row = {"iteration": it + 1, "active": st["active"], "ended": st["ended"],
+                   "plan_failed": st["plan_failed"], **{k: round(st[k], 4) for k in STAGES},
+                   "iter_s": round(st["iter_s"], 4)}
+            row["host_s"] = round(st["iter_s"] - sum(st[k] for k in STAGES if k != "levels_s"), 4)
+            e = np.asarray(st["expansions"], np.float64)
+            row["plan_lane_share"] = round(float(e.sum() / (len(e) * e.max())), 4) if e.max() else None
+            per_iter.append(row)
+
+        rows = job.run_batch(list(range(args.scenes, 2 * args.scenes)), progress=record)
+    n_iters = np.asarray([r["num_iters"] for r in rows])
+    totals = {k: round(sum(r[k] for r in per_iter), 3) for k in (*STAGES, "host_s", "iter_s")}
+    shares = {k: round(totals[k] / totals["iter_s"], 4)
+              for k in (*STAGES, "host_s") if totals["iter_s"] and k != "levels_s"}
+    expansions = [r["plan_lane_share"] for r in per_iter if r["plan_lane_share"] is not None]
+    return {"job": f"{args.domain}/{args.planner}+{args.predictor}", "scenes": args.scenes,
+            "overrides": args.overrides, "success": float(np.mean([r["success"] for r in rows])),
+            **lane_utilization([n_iters]), "iterations": per_iter, "totals_s": totals,
+            "share_of_wall": shares,
+            "plan_lane_share_mean": round(float(np.mean(expansions)), 4) if expansions else None,
+            "note": "stage wall seconds per iteration after a warm-up batch (compiles excluded); "
+                    "plan_s includes levels_s; host_s: the iteration's wall time less its stages"}
+
+
+def add_arguments(ap):
+    ap.add_argument("--from-trials", nargs="+", type=Path, metavar="DIR",
+                    help="job directories whose trials to read (no run)")
+    ap.add_argument("--domain", default="pipes")
+    ap.add_argument("--planner", default="chs")
+    ap.add_argument("--predictor", default="none")
+    ap.add_argument("--scenes", type=int, default=8, help="scenes of the timed batch")
+    ap.add_argument("overrides", nargs="*", help="Hydra overrides of the job")
+
+
+def run(args) -> int:
+    if args.from_trials:
+        record = from_trials(args.from_trials)
+        OUT.mkdir(parents=True, exist_ok=True)
+        path = OUT / "lane_utilization.json"
+        path.write_text(json.dumps(record, indent=1) + "\n")
+        for key, job in record["jobs"].items():
+            print(f"{key}: lane utilization {job['lane_utilization']} "
+                  f"({job['trials']} trials, batch {job['batch_size']})")
+        print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}")
+        return 0
+    if args.scenes < 1:
+        raise SystemExit(f"error: --scenes must be >= 1, got {args.scenes}")
+    record = measure(args)
+    path = write_bench("breakdown", record, echo=False)
+    print(json.dumps({k: record[k] for k in ("job", "lane_utilization", "totals_s",
+                                             "share_of_wall", "plan_lane_share_mean")}, indent=1))
+    print(f"{device_name()} -> {path}")
+    return 0

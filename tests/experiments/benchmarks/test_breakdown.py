@@ -1,0 +1,53 @@
+"""The wall-time breakdown and the lane-utilization figure of merit (experiments.bench
+breakdown), against counts worked out by hand and the trials the timed run wrote."""
+
+import argparse
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from experiments.benchmarks import breakdown as B
+
+
+def test_lane_utilization_of_lock_step_batches_by_hand():
+    # batch 1: 3 lanes for 3 iterations, 5 useful; batch 2: 2 lanes for 2, 4 useful
+    got = B.lane_utilization([np.array([3, 1, 1]), np.array([2, 2])])
+    assert got == {"useful_lane_iterations": 9, "lane_iterations": 13,
+                   "lane_utilization": round(9 / 13, 4)}
+    assert B.active_per_iteration(np.array([3, 1, 1])) == [3, 1, 1]
+    assert B.active_per_iteration(np.array([0, 2, 4])) == [2, 2, 1, 1]
+
+
+def test_from_trials_splits_batches_in_scene_order(tmp_path):
+    job = tmp_path / "pipes-chs"
+    job.mkdir()
+    # stored out of order: scenes 0, 1 | 2, 3 | 4 are the batches of 2
+    n_iters = {3: 1, 0: 4, 4: 2, 1: 1, 2: 3}
+    rows = [{"scene_index": i, "num_iters": n, "domain": "pipes", "planner": "chs",
+             "predictor": "none"} for i, n in n_iters.items()]
+    pq.write_table(pa.Table.from_pylist(rows), job / "trials.parquet")
+    (job / "config.yaml").write_text("batch_size: 2\n")
+    got = B.from_trials([job])["jobs"][str(job)]
+    assert got["job"] == "pipes/chs+none" and got["batch_size"] == 2
+    assert got["active_per_iteration"] == [[2, 1, 1, 1], [2, 1, 1], [1, 1]]
+    assert got["useful_lane_iterations"] == 11 and got["lane_iterations"] == 8 + 6 + 2
+
+
+def test_a_job_dir_without_trials_is_named(tmp_path):
+    with pytest.raises(SystemExit, match="holds no trials.parquet"):
+        B.from_trials([tmp_path])
+
+
+@pytest.mark.slow
+def test_measured_iterations_agree_with_the_trials():
+    args = argparse.Namespace(domain="pipes", planner="chs", predictor="none", scenes=2,
+                              overrides=["loop.max_iters=3"])
+    record = B.measure(args)
+    rows = record["iterations"]
+    assert [r["iteration"] for r in rows] == list(range(1, len(rows) + 1))
+    assert rows[0]["active"] == 2 and all(r["host_s"] > -1e-3 for r in rows)
+    assert record["lane_iterations"] == 2 * len(rows)
+    assert record["useful_lane_iterations"] == sum(r["active"] for r in rows)
+    assert all(0 < r["plan_lane_share"] <= 1 for r in rows if r["plan_lane_share"])

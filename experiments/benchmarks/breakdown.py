@@ -13,7 +13,7 @@ stages. Writes results/bench/breakdown_<device>.json.
 
 The second reads the trials of jobs that ran (e.g. `results/tables/table1_sweep/*`, trials and
 config.yaml) and writes results/bench/lane_utilization.json: per job, the lanes active in
-each iteration of each batch.
+each iteration of each batch, and lane_utilization.png, their curves.
 
 Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
 is still running) over all lane-iterations of the lock-step batches (B x the iterations each
@@ -88,6 +88,30 @@ def from_trials(job_dirs: list[Path]) -> dict:
                     "lane-iterations of lock-step batches; from the trials' num_iters alone"}
 
 
+def plot_active_lanes(record: dict, path: Path) -> Path:
+    """Lanes working per iteration of each job's first batch, as a share of the batch."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for job in record["jobs"].values():
+        active = job["active_per_iteration"][0]
+        b = len(active) and active[0]
+        ax.plot(range(1, len(active) + 1), [a / max(b, 1) for a in active], marker=".",
+                label=f"{job['job'].removesuffix('+none')} ({job['lane_utilization']:.2f})")
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("lanes still working (share of the batch)")
+    ax.set_title("Lock-step batches: lanes working per iteration (lane utilization)")
+    ax.legend(fontsize=7)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def spec_of(args, out_dir: Path):
     with initialize_config_dir(str(CONFIG_DIR), version_base="1.3"):
         cfg = compose("config", overrides=[
@@ -146,7 +170,8 @@ def run(args) -> int:
         for key, job in record["jobs"].items():
             print(f"{key}: lane utilization {job['lane_utilization']} "
                   f"({job['trials']} trials, batch {job['batch_size']})")
-        print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}")
+        figure = plot_active_lanes(record, path.with_suffix(".png"))
+        print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}, {figure}")
         return 0
     if args.scenes < 1:
         raise SystemExit(f"error: --scenes must be >= 1, got {args.scenes}")

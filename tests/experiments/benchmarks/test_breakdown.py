@@ -33,6 +33,8 @@ def test_from_trials_splits_batches_in_scene_order(tmp_path):
     assert got["job"] == "pipes/chs+none" and got["batch_size"] == 2
     assert got["active_per_iteration"] == [[2, 1, 1, 1], [2, 1, 1], [1, 1]]
     assert got["useful_lane_iterations"] == 11 and got["lane_iterations"] == 8 + 6 + 2
+    figure = B.plot_active_lanes(B.from_trials([job]), tmp_path / "lanes.png")
+    assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
 def test_a_job_dir_without_trials_is_named(tmp_path):

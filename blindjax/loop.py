@@ -283,9 +283,14 @@ class Loop:
         return search.plan(lattice, self.edge_cost, data, z_goal, heuristic_fn=self.heuristic,
                            settings=settings, max_steps=max_steps)
 
-    def plan(self, task: Task, belief: Belief, **search_kw):
-        """Plan from each scene's current vertex with what its belief holds."""
+    def plan(self, task: Task, belief: Belief, ended=None, **search_kw):
+        """Plan from each scene's current vertex with what its belief holds. ended: (B,) bool,
+        scenes whose trial is over: their goal becomes their start, so their search ends at
+        its first step instead of repeating the plan that failed (a batched plan lasts as long
+        as its slowest scene; the others' searches do not depend on it)."""
         lattice, z_goal = self.lattices(task, belief)
+        if ended is not None:
+            z_goal = np.where(np.asarray(ended)[:, None], 0, z_goal)
         # Every hypothesis slot, used or not: one shape, so one compiled plan per batch size
         # (the edge cost's loops stop at the slots and voxels in use).
         data = costs.pack_sets(belief.data.replace(z_offset=belief.z))
@@ -426,7 +431,7 @@ class Loop:
             belief = self.with_levels(belief)
             jax.block_until_ready(belief.data.level_dist)
             prep = time.perf_counter() - t
-            result = self.plan(task, belief)
+            result = self.plan(task, belief, ended=~active)
             status = np.asarray(result.status)
             plan_wall = prep + float(np.max(np.asarray(result.wall_s)[active]))
             m["plan_s"][active] += plan_wall / n_active

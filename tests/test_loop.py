@@ -14,6 +14,7 @@ from blindjax.contact import CPFLocalizer, OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, Task
 from blindjax.occupancy.partial_map import contact_marks, partial_map
 from blindjax.planning.lattice import action_delta
+from blindjax.planning import search
 from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
 from blindjax.stages import PLANNERS
@@ -458,3 +459,18 @@ def test_contact_marks_survive_the_free_space_around_them():
     for r in rates.values():
         assert r["estimate"] >= 0.9, rates
         assert r["point"] <= 0.3, rates
+
+
+def test_an_ended_scene_plans_nothing_and_changes_no_other_plan(task):
+    """The loop plans ended scenes with their goal at their start: their search stops at once,
+    and the other scenes' plans are the plans made without it."""
+    loop = make_loop("chs")
+    belief = loop.with_levels(loop.init_belief(task[0]))
+    plain = loop.plan(task[0], belief)
+    ended = loop.plan(task[0], belief, ended=np.array([False, False, True]))
+    assert int(plain.expansions[2]) > 1
+    assert int(ended.expansions[2]) <= loop.config.search.pop_batch
+    assert int(ended.status[2]) == search.FOUND and int(ended.path_len[2]) == 1
+    for field in ("status", "expansions", "path_len", "path"):
+        np.testing.assert_array_equal(np.asarray(getattr(ended, field))[:2],
+                                      np.asarray(getattr(plain, field))[:2], err_msg=field)

@@ -436,8 +436,9 @@ class Loop:
             plan_wall = prep + float(np.max(np.asarray(result.wall_s)[active]))
             m["plan_s"][active] += plan_wall / n_active
             m["plan_wall_s"][active] += plan_wall
-            m["expansions"][active] += np.asarray(result.expansions)[active]
-            entered = active.copy()
+            expansions = np.asarray(result.expansions)
+            m["expansions"][active] += expansions[active]
+            entering = expansions[:n_real][active[:n_real]]
             m["num_iters"][active] += 1
             found = active & (status == search.FOUND)
             for code, name in _FAILURE_OF_STATUS:
@@ -445,11 +446,11 @@ class Loop:
                 failure[hit] = name
                 active &= ~hit
             stats = {"active": n_active, "plan_failed": n_active - int(found.sum()),
-                     "expansions": np.asarray(result.expansions)[:n_real][entered[:n_real]],
+                     "expansions": entering,
                      "pred_s": pred_s, "levels_s": prep, "plan_s": plan_wall, "exec_s": 0.0,
                      "localize_s": 0.0, "update_s": 0.0}
             if not found.any():
-                _report(progress, it, stats, t_iter, n_real - int(active[:n_real].sum()))
+                _report(progress, it, stats, t_iter, active[:n_real])
                 continue
             t = time.perf_counter()
             q_path, n_vert = self.paths(task, belief, result)
@@ -475,7 +476,7 @@ class Loop:
             jax.block_until_ready(belief.free)
             stats["update_s"] = time.perf_counter() - t
             active &= ~reached
-            _report(progress, it, stats, t_iter, n_real - int(active[:n_real].sum()))
+            _report(progress, it, stats, t_iter, active[:n_real])
         failure[active] = "max_iters"
         m["failure"] = failure
         m["num_marked"] = np.asarray(belief.n_marked, np.int32)
@@ -483,9 +484,11 @@ class Loop:
         return m, belief
 
 
-def _report(progress, it: int, stats: dict, t_iter: float, ended: int) -> None:
+def _report(progress, it: int, stats: dict, t_iter: float, running: np.ndarray) -> None:
+    """running: the unpadded scenes still in their trial (the rest have ended)."""
     if progress is not None:
-        progress(it, dict(stats, ended=ended, iter_s=time.perf_counter() - t_iter))
+        progress(it, dict(stats, ended=int((~running).sum()),
+                          iter_s=time.perf_counter() - t_iter))
 
 
 def _z_of_path(path_z, ex):

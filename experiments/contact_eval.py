@@ -262,22 +262,36 @@ def loop_batches(robot, n_scenes: int, seed: int, batch: int, domains, configs=N
 # MJX contacts through the Executor protocol (on a GPU)
 
 
+def equal_groups(n: int, batch: int) -> tuple[int, int]:
+    """(groups, size): the fewest groups of at most `batch` contacts, all of one size, that hold
+    at least n contacts."""
+    if n < 1 or batch < 1:
+        raise ValueError(f"contacts ({n}) and batch ({batch}) must be at least 1")
+    groups = -(-n // batch)
+    return groups, -(-n // groups)
+
+
 def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8,
                 configs=None):
     """{domain: [(grid, Execution with contact)]} until each domain holds at least n contacts.
 
     Paths: the straight start-to-goal motion (scenes are blocked: it meets an obstacle) and,
     after the first round, the same with its inner vertices perturbed by N(0, 0.15²) rad,
-    so that contacts fall on different links and points.
+    so that contacts fall on different links and points. A domain's contacts come back in
+    ceil(n / batch) groups of one size (n rounded up to a multiple of the group count), so that
+    each estimator compiles once per domain: a rollout's hit count varies, and an estimator
+    compiled per group size spent most of a GPU call compiling.
     """
-    out = {d: [] for d in domains}
+    groups_per_domain, size = equal_groups(n, batch)
+    want = groups_per_domain * size
+    hits = {d: [] for d in domains}
     held, round_ = dict.fromkeys(domains, 0), 0
     rng = np.random.default_rng(seed)
     backends = {}
-    with tqdm(total=n * len(domains), desc="mjx contacts", unit="contact") as bar:
-        while min(held.values()) < n:
+    with tqdm(total=want * len(domains), desc="mjx contacts", unit="contact") as bar:
+        while min(held.values()) < want:
             for d in domains:
-                if held[d] >= n:
+                if held[d] >= want:
                     continue
                 grid = scene_lib.get_domain(d).grid()
                 if d not in backends:
@@ -300,10 +314,16 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
                 link = np.asarray(ex.truth.contact_link)
                 hit = np.flatnonzero(np.asarray(ex.contact) & (link >= 1) & (link <= 6))
                 if len(hit):
-                    out[d].append((grid, jax.tree.map(lambda x, h=hit: x[h], ex)))
-                    bar.update(min(len(hit), n - held[d]))
+                    hits[d].append(jax.tree.map(lambda x, h=hit: x[h], ex))
+                    bar.update(min(len(hit), want - held[d]))
                     held[d] += len(hit)
             round_ += 1
+    out = {}
+    for d in domains:
+        grid = scene_lib.get_domain(d).grid()
+        every = jax.tree.map(lambda *xs: jnp.concatenate(xs), *hits[d])
+        out[d] = [(grid, jax.tree.map(lambda x, i=i: x[i * size:(i + 1) * size], every))
+                  for i in range(groups_per_domain)]
     return out
 
 

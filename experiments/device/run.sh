@@ -16,7 +16,9 @@
 #                           in resumes (finished trials are skipped)
 #   mjx:DOMAIN/PLANNER/CONTACT
 #                           a backend=mjx job of ROW_N (100) scenes at BATCH into
-#                           results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT
+#                           results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT; MJX_LOOP: its loop
+#                           settings (default: the 5 s clock at pop_batch 256; Table I's budget:
+#                           "loop.plan_max_expansions=40000 loop.pop_batch=64 loop.capacity=524288")
 #   accuracy                contact_eval source=mjx: CONTACTS (300) per domain (ACC_DOMAINS) at
 #                           ACC_BATCH (200); ACC_VARIANTS, ACC_ESTIMATORS subsets
 #   calibrate               the calibration jobs (experiments/calibrate.py, CAL_N = 100 scenes
@@ -158,7 +160,7 @@ for st in "$@"; do
     step) stage step 90 python3 -m experiments.bench step --batch 200 --kappas 0,5,15 ;;
     shard) stage shard 120 python3 -m experiments.bench shard ;;
     cpf) stage cpf 150 python3 -m experiments.bench cpf --batches "${CPF_BATCHES:-1,256,4096}" ;;
-    mjx-step) stage mjx-step 150 python3 -m experiments.bench mjx step \
+    mjx-step) stage mjx-step "${MJX_STEP_S:-150}" python3 -m experiments.bench mjx step \
                 --batches "${STEP_BATCHES:-1,200,1024}" ;;
     mjx-iteration) stage mjx-iteration 240 python3 -m experiments.bench mjx loop \
                      --batch "${ITER_BATCH:-200}" --iters 1 ;;
@@ -168,8 +170,9 @@ for st in "$@"; do
     sweep:*) sweep "${st#sweep:}" "${N:-200}" || ok=0 ;;
     mjx:*/*/*)
       IFS=/ read -r d p k <<< "${st#mjx:}"
+      # shellcheck disable=SC2086
       job "$st" "$SWEEP/$d-$p-mjx-$k" "${ROW_N:-100}" '~experiment' backend=mjx domain="$d" \
-        planner="$p" contact="$k" loop.pop_batch=256 loop.capacity=524288 || ok=0 ;;
+        planner="$p" contact="$k" ${MJX_LOOP:-loop.pop_batch=256 loop.capacity=524288} || ok=0 ;;
     accuracy) accuracy ;;
     calibrate) calibrate || ok=0 ;;
     scene-stats) scene_stats ;;

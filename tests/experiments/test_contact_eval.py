@@ -216,3 +216,17 @@ def test_refinement_reach_counts_the_bare_posteriors_misses_and_reads_the_truth(
     assert reach["misses a refinement disfavours"] <= reach["misses"]
     moved = refinement_reach(ROBOT, [(grid, _altered_truth(ex))])
     assert moved["misses"] == 1.0  # every point 0.5 m off: all missed
+
+
+@pytest.mark.parametrize("n, batch, want", [(300, 200, (2, 150)), (301, 200, (2, 151)),
+                                            (2, 4, (1, 2)), (400, 200, (2, 200)),
+                                            (401, 200, (3, 134))])
+def test_mjx_contacts_come_in_the_fewest_groups_of_one_size(n, batch, want):
+    groups, size = ce.equal_groups(n, batch)
+    assert (groups, size) == want
+    assert size <= batch and groups * size >= n and (groups - 1) * size < n
+
+
+def test_equal_groups_refuse_an_empty_request():
+    with pytest.raises(ValueError, match="contacts \\(0\\)"):
+        ce.equal_groups(0, 200)

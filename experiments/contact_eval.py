@@ -443,45 +443,53 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
     else:
         raise SettingError("source", source, " or ".join(SOURCES))
     built = localizers(estimators, variants, particles)
-    if by_domain is None:
-        results = {"all": evaluate(robot, groups, built, seed)}
-    else:
-        results = {d: evaluate(robot, by_domain[d], built, seed) for d in domains
-                   if by_domain[d]}
-    tables = {k: summarize(r) for k, r in results.items()}
-    if "posterior" in estimators:  # ceilings that read the truth on purpose (contact_bounds)
-        grouped = {"all": groups} if by_domain is None else by_domain
-        extra["bounds"] = {k: summarize_bounds(bound_errors(robot, g))
-                           for k, g in grouped.items() if g}
-        extra["refinement_reach"] = {k: refinement_reach(robot, g)
-                                     for k, g in grouped.items() if g}
-    n = {k: tables[k]["variants"][next(iter(built))]["n"] for k in tables}
+    grouped = {"all": groups} if by_domain is None else \
+        {d: by_domain[d] for d in domains if by_domain[d]}
     if source == "mjx":
         delay = np.concatenate([np.atleast_1d(np.asarray(ex.truth.detection_delay_s))
-                                for d in by_domain for _, ex in by_domain[d]])
+                                for g in grouped.values() for _, ex in g])
         delay = delay[delay >= 0]
         extra["detection_delay_s"] = None if not len(delay) else dict(
             median=float(np.median(delay)), p90=float(np.percentile(delay, 90)), n=int(len(delay)))
-    record = dict(
-        source=source, contacts=n, seed=seed, batch=batch,
-        domain_configs=None if source == "uniform" else
-        {d: dataclasses.asdict(c) for d, c in configs.items()},
-        noise_model=dict(
-            posterior_residual_std=list(PosteriorConfig().residual_std),
-            posterior_fit="RMS per joint of the observer's free-motion residual "
-                          "(contact.synthetic.free_motion_windows): model-error bias and "
-                          "filtered sensor noise",
-            cpf_residual_std=list(CPFConfig().residual_std),
-            cpf_assumed="the sensor noise (robot.params.TORQUE_NOISE_NM)"),
-        settings={name: {k: v for k, v in dataclasses.asdict(cfg).items()}
-                  for name, (_, cfg) in built.items()},
-        results=tables, goal=dict(loop_within_4cm=0.90, uniform_within_4cm=0.73, gain_points=10),
-        wall_s=round(time.perf_counter() - t0, 1), device=device_name(), jax=jax.__version__,
-        date=time.strftime("%Y-%m-%d %H:%M:%S"), **extra)
     out.mkdir(parents=True, exist_ok=True)
     where = "" if source == "uniform" else "_" + "-".join(domains)
     stem = f"{source}{where}_{slug(device_name())}"
-    (out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
+
+    def write(results: dict, complete: bool) -> dict:
+        """The record of the estimators evaluated so far (a call cut short keeps them)."""
+        tables = {k: summarize(r) for k, r in results.items()}
+        record = dict(
+            source=source, contacts={k: tables[k]["variants"][next(iter(r))]["n"]
+                                     for k, r in results.items()},
+            seed=seed, batch=batch, complete=complete,
+            domain_configs=None if source == "uniform" else
+            {d: dataclasses.asdict(c) for d, c in configs.items()},
+            noise_model=dict(
+                posterior_residual_std=list(PosteriorConfig().residual_std),
+                posterior_fit="RMS per joint of the observer's free-motion residual "
+                              "(contact.synthetic.free_motion_windows): model-error bias and "
+                              "filtered sensor noise",
+                cpf_residual_std=list(CPFConfig().residual_std),
+                cpf_assumed="the sensor noise (robot.params.TORQUE_NOISE_NM)"),
+            settings={name: {k: v for k, v in dataclasses.asdict(cfg).items()}
+                      for name, (_, cfg) in built.items() if name in next(iter(results.values()))},
+            results=tables, goal=dict(loop_within_4cm=0.90, uniform_within_4cm=0.73,
+                                      gain_points=10),
+            wall_s=round(time.perf_counter() - t0, 1), device=device_name(),
+            jax=jax.__version__, date=time.strftime("%Y-%m-%d %H:%M:%S"), **extra)
+        (out / f"{stem}.json").write_text(json.dumps(record, indent=1) + "\n")
+        return record
+
+    results = {k: {} for k in grouped}
+    for name, localizer in built.items():
+        for k, g in grouped.items():
+            results[k].update(evaluate(robot, g, {name: localizer}, seed))
+        write(results, complete=False)
+    if "posterior" in estimators:  # ceilings that read the truth on purpose (contact_bounds)
+        extra["bounds"] = {k: summarize_bounds(bound_errors(robot, g)) for k, g in grouped.items()}
+        extra["refinement_reach"] = {k: refinement_reach(robot, g) for k, g in grouped.items()}
+    record = write(results, complete=True)
+    tables, n = record["results"], record["contacts"]
     if make_figure:
         for k, r in results.items():
             suffix = "" if k == "all" else f"_{k}"

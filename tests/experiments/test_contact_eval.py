@@ -147,7 +147,30 @@ def test_the_app_defaults_to_every_variant_and_refuses_unknown_ones(tmp_path):
 def test_a_tiny_uniform_run_writes_its_record_and_figure(tmp_path):
     record = ce.run("uniform", contacts=4, seed=1, batch=4, particles=16, out=tmp_path,
                     variants=("none", "all"))
-    _check_record(tmp_path, record, "uniform", ["all"])
+    saved = _check_record(tmp_path, record, "uniform", ["all"])
+    assert saved["complete"] and "bounds" in saved
+    jax.clear_caches()
+
+
+def test_a_run_cut_short_keeps_the_estimators_it_finished(tmp_path, monkeypatch):
+    """A deadline that ends the call during the second estimator leaves the first one's
+    results in the record, marked incomplete."""
+    evaluate, calls = ce.evaluate, []
+
+    def cut_on_the_second(robot, groups, estimators, seed):
+        calls.append(tuple(estimators))
+        if len(calls) == 2:
+            raise KeyboardInterrupt("the stage's deadline")
+        return evaluate(robot, groups, estimators, seed)
+
+    monkeypatch.setattr(ce, "evaluate", cut_on_the_second)
+    with pytest.raises(KeyboardInterrupt):
+        ce.run("uniform", contacts=3, seed=1, batch=3, particles=8, out=tmp_path,
+               variants=("none",), estimators=("cpf", "posterior"), make_figure=False)
+    saved = json.loads(next(tmp_path.glob("uniform_*.json")).read_text())
+    assert calls == [("cpf none",), ("posterior none",)]
+    assert not saved["complete"] and list(saved["results"]["all"]["variants"]) == ["cpf none"]
+    assert saved["contacts"] == {"all": 3} and list(saved["settings"]) == ["cpf none"]
     jax.clear_caches()
 
 

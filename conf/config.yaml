@@ -38,6 +38,8 @@ hydra:
       jax._src.xla_bridge: {level: WARNING}
       matplotlib: {level: WARNING}
   callbacks:
+    failure:
+      _target_: experiments.runner.callbacks.ReportFailure  # names a failed job as it ends
     table:
       _target_: experiments.runner.callbacks.PrintTable   # prints Table I when a sweep ends
   job:

@@ -133,6 +133,24 @@ def test_submitit_local_runs_a_two_job_sweep(tmp_path):
     assert len({rows(t.parent)[0]["scene_seed"] for t in tables}) == 2  # each job its own seed
 
 
+@pytest.mark.slow
+def test_jobs_side_by_side_give_the_trials_of_a_job_alone_and_a_failure_names_its_job(tmp_path):
+    """hydra/launcher=joblib runs a sweep's jobs in parallel processes: the job that is refused
+    is named in one line, the other keeps its trial, the one its job run alone gives."""
+    cmd = [sys.executable, "-m", "experiments.run", "-m", "~experiment", "domain=empty",
+           "n_scenes=1,0", "seed=3", "loop.plan_timeout_s=120", "hydra/launcher=joblib",
+           "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={tmp_path / 'sweep'}"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=1200)
+    assert proc.returncode != 0
+    assert ("job failed: domain=empty,loop.plan_timeout_s=120,n_scenes=0,seed=3: ValueError: "
+            "config key n_scenes=0: must be >= 1") in proc.stdout + proc.stderr
+    tables = sorted((tmp_path / "sweep").rglob("trials.parquet"))
+    assert [t.parent.name for t in tables] == ["domain=empty,loop.plan_timeout_s=120,n_scenes=1,seed=3"]
+    R.run_job(spec_for(tmp_path / "alone", "seed=3", "n_scenes=1"))
+    strip = lambda rs: [{k: v for k, v in r.items() if k not in TIMING} for r in rs]  # noqa: E731
+    assert strip(rows(tables[0].parent)) == strip(rows(tmp_path / "alone"))
+
+
 def test_devices_beyond_the_local_count_is_a_clear_error():
     n = len(jax.local_devices())
     assert R.job_mesh(1) is None

@@ -13,7 +13,10 @@ stages. Writes results/bench/breakdown_<device>.json.
 
 The second reads the trials of jobs that ran (e.g. `results/tables/table1_sweep/*`, trials and
 config.yaml) and writes results/bench/lane_utilization.json: per job, the lanes active in
-each iteration of each batch, and lane_utilization.png, their curves.
+each iteration of each batch, and lane_utilization.png, their curves. With --table-wall-s S
+(the whole run's wall seconds, measured by whoever ran it; --parallel-jobs N: how many ran side
+by side) it also writes results/bench/table1_<device>.json, the record of one Table I run: the
+device, the jobs, table_wall_s, lane_utilization and each job's wall time (its compile.json).
 
 Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
 is still running) over all lane-iterations of the lock-step batches (B x the iterations each
@@ -33,7 +36,7 @@ import pyarrow.parquet as pq
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from experiments.runner.bench_io import OUT, device_name, write_bench
+from experiments.runner.bench_io import OUT, device_name, slug, write_bench
 from experiments.runner.config import CONFIG_DIR, to_spec
 from experiments.runner.job import Job
 
@@ -86,6 +89,31 @@ def from_trials(job_dirs: list[Path]) -> dict:
     return {"jobs": jobs, "all_jobs": lane_utilization(batches_all),
             "note": "lane_utilization: useful lane-iterations (trial still running) over all "
                     "lane-iterations of lock-step batches; from the trials' num_iters alone"}
+
+
+def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
+                 parallel_jobs: int) -> dict:
+    """One Table I run: the lane-utilization record with each job's wall time and the run's."""
+    walls, devices = {}, set()
+    for job_dir in job_dirs:
+        path = job_dir / "compile.json"
+        if not path.exists():
+            raise SystemExit(f"error: {job_dir} holds no compile.json (the job's wall time)")
+        run = json.loads(path.read_text())
+        walls[str(job_dir).rstrip("/")] = run["wall_s"]
+        devices.add(run.get("device"))
+    if len(devices) != 1:
+        raise SystemExit(f"error: the jobs ran on different devices: {sorted(map(str, devices))}")
+    jobs = {k: {"job": j["job"], "trials": j["trials"], "batch_size": j["batch_size"],
+                "wall_s": walls[k], "lane_utilization": j["lane_utilization"]}
+            for k, j in record["jobs"].items()}
+    job_walls = sum(walls.values())
+    return {"device": devices.pop(), "jobs": jobs, "n_jobs": len(jobs),
+            "parallel_jobs": parallel_jobs, "table_wall_s": table_wall_s,
+            "sum_of_job_walls_s": round(job_walls, 1),
+            "lane_utilization": record["all_jobs"]["lane_utilization"],
+            "note": "table_wall_s: the whole run, measured by its caller; a job's wall_s is its "
+                    "own (jobs side by side overlap); lane_utilization as in lane_utilization.json"}
 
 
 def plot_active_lanes(record: dict, path: Path) -> Path:
@@ -154,6 +182,11 @@ def measure(args) -> dict:
 def add_arguments(ap):
     ap.add_argument("--from-trials", nargs="+", type=Path, metavar="DIR",
                     help="job directories whose trials to read (no run)")
+    ap.add_argument("--table-wall-s", type=float, metavar="S",
+                    help="with --from-trials: the whole run's wall seconds; also writes "
+                         "results/bench/table1_<device>.json")
+    ap.add_argument("--parallel-jobs", type=int, default=1, metavar="N",
+                    help="with --table-wall-s: jobs that ran side by side")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--planner", default="chs")
     ap.add_argument("--predictor", default="none")
@@ -172,6 +205,15 @@ def run(args) -> int:
                   f"({job['trials']} trials, batch {job['batch_size']})")
         figure = plot_active_lanes(record, path.with_suffix(".png"))
         print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}, {figure}")
+        if args.table_wall_s is not None:
+            if args.table_wall_s <= 0 or args.parallel_jobs < 1:
+                raise SystemExit(f"error: --table-wall-s must be > 0 and --parallel-jobs >= 1, "
+                                 f"got {args.table_wall_s} and {args.parallel_jobs}")
+            table = table_record(record, args.from_trials, args.table_wall_s, args.parallel_jobs)
+            device = table["device"]
+            path = OUT / f"table1_{slug(device)}.json"
+            path.write_text(json.dumps(table, indent=1) + "\n")
+            print(f"{table['n_jobs']} jobs in {args.table_wall_s} s on {device} -> {path}")
         return 0
     if args.scenes < 1:
         raise SystemExit(f"error: --scenes must be >= 1, got {args.scenes}")

@@ -14,6 +14,12 @@
 #                           (default 200) into results/device/sweep/DOMAIN-PLANNER[-TAG];
 #                           a failed job stops the stages after it; a job directory carried back
 #                           in resumes (finished trials are skipped)
+#   table1:JOBS             all of `experiment=table1` (T_DOMAINS pipes,shelf x T_PLANNERS
+#                           chs,cmax,wunknown x PREDICTORS none) at N scenes, BATCH, JOBS of them
+#                           side by side (hydra/launcher=joblib) into
+#                           results/device/sweep/DOMAIN-PLANNER-PREDICTOR-pJOBS; then
+#                           results/bench/table1_<device>.json (the run's wall time, each job's,
+#                           lane utilization); a failed job is named and the others kept
 #   mjx:DOMAIN/PLANNER/CONTACT
 #                           a backend=mjx job of ROW_N (100) scenes at BATCH into
 #                           results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT; MJX_LOOP: its loop
@@ -98,6 +104,24 @@ calibrate() {
   done
 }
 
+table1() {  # JOBS: the whole table, JOBS jobs at a time, and its record
+  local nj=$1 t0 wall dirs=() d
+  t0=$(date +%s)
+  TAIL=${TAIL:-20} stage "table1:$nj" "$(left)" python3 -m experiments.run experiment=table1 \
+    domain="${T_DOMAINS:-pipes,shelf}" planner="${T_PLANNERS:-chs,cmax,wunknown}" \
+    predictor="${PREDICTORS:-none}" n_scenes="${N:-200}" batch_size="${BATCH:-200}" \
+    hydra/launcher=joblib hydra.launcher.n_jobs="$nj" hydra.sweep.dir="$SWEEP" \
+    "hydra.sweep.subdir=\${domain.name}-\${planner.name}-\${predictor.name}-p$nj"
+  wall=$(($(date +%s) - t0))
+  echo "table1:$nj domains=${T_DOMAINS:-pipes,shelf} planners=${T_PLANNERS:-chs,cmax,wunknown}" \
+    "predictors=${PREDICTORS:-none} n_scenes=${N:-200} batch=${BATCH:-200} wall_s=$wall" \
+    >> results/device/sweep_wall.txt
+  for d in "$SWEEP"/*-p"$nj"/; do [ -f "$d/trials.parquet" ] && dirs+=("${d%/}"); done
+  [ "${#dirs[@]}" -gt 0 ] || { echo "table1:$nj: no job finished"; return 1; }
+  python3 -m experiments.bench breakdown --from-trials "${dirs[@]}" --table-wall-s "$wall" \
+    --parallel-jobs "$nj"
+}
+
 scene_stats() {
   local d o knobs
   for d in pipes shelf; do
@@ -168,6 +192,7 @@ for st in "$@"; do
     trained-predictors) TAIL=25 stage trained-predictors "${BENCH_S:-300}" \
                           python3 -m experiments.bench predictors --domain pipes --repeats 3 ;;
     sweep:*) sweep "${st#sweep:}" "${N:-200}" || ok=0 ;;
+    table1:*) table1 "${st#table1:}" || ok=0 ;;
     mjx:*/*/*)
       IFS=/ read -r d p k <<< "${st#mjx:}"
       # shellcheck disable=SC2086

@@ -2,6 +2,7 @@
 breakdown), against counts worked out by hand and the trials the timed run wrote."""
 
 import argparse
+import json
 
 import numpy as np
 import pyarrow as pa
@@ -35,6 +36,38 @@ def test_from_trials_splits_batches_in_scene_order(tmp_path):
     assert got["useful_lane_iterations"] == 11 and got["lane_iterations"] == 8 + 6 + 2
     figure = B.plot_active_lanes(B.from_trials([job]), tmp_path / "lanes.png")
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def _job(root, name, n_iters, wall_s, device="NVIDIA H100 80GB HBM3"):
+    job = root / name
+    job.mkdir()
+    domain, planner = name.split("-")
+    rows = [{"scene_index": i, "num_iters": n, "domain": domain, "planner": planner,
+             "predictor": "none"} for i, n in enumerate(n_iters)]
+    pq.write_table(pa.Table.from_pylist(rows), job / "trials.parquet")
+    (job / "config.yaml").write_text(f"batch_size: {len(n_iters)}\n")
+    (job / "compile.json").write_text(f'{{"device": "{device}", "wall_s": {wall_s}}}')
+    return job
+
+
+def test_the_table_record_names_the_device_and_every_jobs_wall(tmp_path, monkeypatch):
+    monkeypatch.setattr(B, "OUT", tmp_path / "bench")
+    jobs = [_job(tmp_path, "pipes-chs", [3, 1], 100.0), _job(tmp_path, "shelf-cmax", [2, 2], 50.5)]
+    args = argparse.Namespace(from_trials=jobs, table_wall_s=120.0, parallel_jobs=2,
+                                scenes=8)
+    assert B.run(args) == 0
+    got = json.loads((tmp_path / "bench" / "table1_nvidia-h100-80gb-hbm3.json").read_text())
+    assert got["device"] == "NVIDIA H100 80GB HBM3" and got["n_jobs"] == 2
+    assert got["table_wall_s"] == 120.0 and got["sum_of_job_walls_s"] == 150.5
+    assert got["parallel_jobs"] == 2
+    assert [j["wall_s"] for j in got["jobs"].values()] == [100.0, 50.5]
+    assert got["lane_utilization"] == round((4 + 4) / (2 * 3 + 2 * 2), 4)
+
+
+def test_a_table_of_jobs_from_two_devices_is_refused(tmp_path):
+    jobs = [_job(tmp_path, "pipes-chs", [1], 1.0), _job(tmp_path, "shelf-chs", [1], 1.0, "cpu")]
+    with pytest.raises(SystemExit, match="different devices"):
+        B.table_record(B.from_trials(jobs), jobs, 2.0, 1)
 
 
 def test_a_job_dir_without_trials_is_named(tmp_path):

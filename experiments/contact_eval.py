@@ -284,6 +284,7 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
     """
     groups_per_domain, size = equal_groups(n, batch)
     want = groups_per_domain * size
+    grids = {d: scene_lib.get_domain(d).grid() for d in domains}
     hits = {d: [] for d in domains}
     held, round_ = dict.fromkeys(domains, 0), 0
     rng = np.random.default_rng(seed)
@@ -293,9 +294,8 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
             for d in domains:
                 if held[d] >= want:
                     continue
-                grid = scene_lib.get_domain(d).grid()
                 if d not in backends:
-                    backends[d] = MjxBackend(grid, robot)
+                    backends[d] = MjxBackend(grids[d], robot)
                 executor = backends[d]
                 seeds = rng.integers(0, 2 ** 31 - 1, batch).astype(np.uint32)
                 scenes = scene_lib.sample_seeds(d, seeds, (configs or {}).get(d))
@@ -320,9 +320,8 @@ def mjx_batches(robot, n: int, seed: int, batch: int, domains, path_len: int = 8
             round_ += 1
     out = {}
     for d in domains:
-        grid = scene_lib.get_domain(d).grid()
         every = jax.tree.map(lambda *xs: jnp.concatenate(xs), *hits[d])
-        out[d] = [(grid, jax.tree.map(lambda x, i=i: x[i * size:(i + 1) * size], every))
+        out[d] = [(grids[d], jax.tree.map(lambda x, i=i: x[i * size:(i + 1) * size], every))
                   for i in range(groups_per_domain)]
     return out
 
@@ -458,6 +457,7 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
     def write(results: dict, complete: bool) -> dict:
         """The record of the estimators evaluated so far (a call cut short keeps them)."""
         tables = {k: summarize(r) for k, r in results.items()}
+        done = next(iter(results.values()))  # every group holds the same estimators
         record = dict(
             source=source, contacts={k: tables[k]["variants"][next(iter(r))]["n"]
                                      for k, r in results.items()},
@@ -471,8 +471,8 @@ def run(source: str = "loop", contacts: int = 200, seed: int = 0, batch: int = 2
                               "filtered sensor noise",
                 cpf_residual_std=list(CPFConfig().residual_std),
                 cpf_assumed="the sensor noise (robot.params.TORQUE_NOISE_NM)"),
-            settings={name: {k: v for k, v in dataclasses.asdict(cfg).items()}
-                      for name, (_, cfg) in built.items() if name in next(iter(results.values()))},
+            settings={name: dataclasses.asdict(cfg) for name, (_, cfg) in built.items()
+                      if name in done},
             results=tables, goal=dict(loop_within_4cm=0.90, uniform_within_4cm=0.73,
                                       gain_points=10),
             wall_s=round(time.perf_counter() - t0, 1), device=device_name(),

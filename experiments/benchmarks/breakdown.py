@@ -65,6 +65,10 @@ def _batch_size(job_dir: Path, n: int) -> int:
     return int(OmegaConf.load(config).get("batch_size") or n)
 
 
+def _job_key(job_dir: Path) -> str:
+    return str(job_dir).rstrip("/")
+
+
 def from_trials(job_dirs: list[Path]) -> dict:
     jobs, batches_all = {}, []
     for job_dir in job_dirs:
@@ -81,7 +85,7 @@ def from_trials(job_dirs: list[Path]) -> dict:
         if record.exists():
             device = json.loads(record.read_text()).get("device")
         first = rows[0]
-        jobs[str(job_dir).rstrip("/")] = {
+        jobs[_job_key(job_dir)] = {
             "job": f"{first['domain']}/{first['planner']}+{first['predictor']}",
             "device": device, "trials": len(rows), "batch_size": b,
             **lane_utilization(batches),
@@ -100,17 +104,16 @@ def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
         if not path.exists():
             raise SystemExit(f"error: {job_dir} holds no compile.json (the job's wall time)")
         run = json.loads(path.read_text())
-        walls[str(job_dir).rstrip("/")] = run["wall_s"]
+        walls[_job_key(job_dir)] = run["wall_s"]
         devices.add(run.get("device"))
     if len(devices) != 1:
         raise SystemExit(f"error: the jobs ran on different devices: {sorted(map(str, devices))}")
     jobs = {k: {"job": j["job"], "trials": j["trials"], "batch_size": j["batch_size"],
                 "wall_s": walls[k], "lane_utilization": j["lane_utilization"]}
             for k, j in record["jobs"].items()}
-    job_walls = sum(walls.values())
     return {"device": devices.pop(), "jobs": jobs, "n_jobs": len(jobs),
             "parallel_jobs": parallel_jobs, "table_wall_s": table_wall_s,
-            "sum_of_job_walls_s": round(job_walls, 1),
+            "sum_of_job_walls_s": round(sum(walls.values()), 1),
             "lane_utilization": record["all_jobs"]["lane_utilization"],
             "note": "table_wall_s: the whole run, measured by its caller; a job's wall_s is its "
                     "own (jobs side by side overlap); lane_utilization as in lane_utilization.json"}

@@ -13,8 +13,8 @@ from blindjax import world as W
 from blindjax.contact import CPFLocalizer, OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, Task
 from blindjax.occupancy.partial_map import contact_marks, partial_map
-from blindjax.planning.lattice import action_delta
 from blindjax.planning import search
+from blindjax.planning.lattice import action_delta
 from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
 from blindjax.stages import PLANNERS

@@ -21,7 +21,6 @@ from blindjax.occupancy.predictor import reimpose_known
 from blindjax.occupancy.unet import cnn_features
 from blindjax.world.scenes import get_domain
 
-
 # XLA's GPU autotuner, kept on for the networks where the entry points turn it off for the
 # planner (experiments.runner.compiling): on a cold H100 (2026-12-24, results/bench/autotune/)
 # level 0 made the CNN 14x and the diffusion estimate 17x slower (B = 200 CNN call 36 -> 525

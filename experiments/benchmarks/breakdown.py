@@ -17,6 +17,10 @@ each iteration of each batch, and lane_utilization.png, their curves. With --tab
 (the whole run's wall seconds, measured by whoever ran it; --parallel-jobs N: how many ran side
 by side) it also writes results/bench/table1_<device>.json, the record of one Table I run: the
 device, the jobs, table_wall_s, lane_utilization and each job's wall time (its compile.json).
+With --alone DIR... (some of those jobs run again one at a time on the same machine) the record
+also compares them: each one's wall alone and side by side, the trials that differ (any column but
+the clock's; there must be none), and the job-by-job estimate (the jobs' count times the mean
+wall alone) over table_wall_s.
 
 Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
 is still running) over all lane-iterations of the lock-step batches (B x the iterations each
@@ -39,6 +43,7 @@ from omegaconf import OmegaConf
 from experiments.runner.bench_io import OUT, device_name, slug, write_bench
 from experiments.runner.config import CONFIG_DIR, to_spec
 from experiments.runner.job import Job
+from experiments.runner.store import differing_trials
 
 STAGES = ("pred_s", "levels_s", "plan_s", "exec_s", "localize_s", "update_s")
 
@@ -119,6 +124,41 @@ def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
                     "own (jobs side by side overlap); lane_utilization as in lane_utilization.json"}
 
 
+def _rows(job_dir: Path) -> list[dict]:
+    return pq.read_table(job_dir / "trials.parquet").to_pylist()
+
+
+def alone_record(table: dict, job_dirs: list[Path], alone_dirs: list[Path]) -> dict:
+    """Jobs of the run done again one at a time: their walls both ways, the trials that differ,
+    and the job-by-job estimate of the whole run (the jobs' count x the mean wall alone)."""
+    packed = {table["jobs"][_job_key(d)]["job"]: d for d in job_dirs}
+    alone_jobs = from_trials(alone_dirs)["jobs"]
+    walls_alone = table_record({"jobs": alone_jobs, "all_jobs": {"lane_utilization": None}},
+                               alone_dirs, 1.0, 1)
+    if walls_alone["device"] != table["device"]:
+        raise SystemExit(f"error: the jobs alone ran on {walls_alone['device']}, "
+                         f"the table on {table['device']}")
+    both = {}
+    for d in alone_dirs:
+        job = alone_jobs[_job_key(d)]["job"]
+        if job not in packed:
+            raise SystemExit(f"error: {d} ran {job}, which the table's jobs do not hold")
+        differ = differing_trials(_rows(d), _rows(packed[job]))
+        both[job] = {"alone_dir": _job_key(d), "wall_s_alone": walls_alone["jobs"][_job_key(d)]["wall_s"],
+                     "wall_s_side_by_side": table["jobs"][_job_key(packed[job])]["wall_s"],
+                     "trials": alone_jobs[_job_key(d)]["trials"], "differing_trials": len(differ),
+                     "first_differing_scenes": differ[:10]}
+    mean_alone = float(np.mean([j["wall_s_alone"] for j in both.values()]))
+    estimate = mean_alone * table["n_jobs"]
+    return {"alone": both, "alone_mean_wall_s": round(mean_alone, 1),
+            "job_by_job_estimate_s": round(estimate, 1),
+            "speedup_estimate": round(estimate / table["table_wall_s"], 2),
+            "alone_note": f"{len(both)} of the {table['n_jobs']} jobs run again one at a time on "
+                          "the same machine (compile.json wall, the process start left out); "
+                          "job_by_job_estimate_s: n_jobs x their mean wall; speedup_estimate: "
+                          "that over table_wall_s"}
+
+
 def plot_active_lanes(record: dict, path: Path) -> Path:
     """Lanes working per iteration of each job's first batch, as a share of the batch."""
     import matplotlib
@@ -190,6 +230,9 @@ def add_arguments(ap):
                          "results/bench/table1_<device>.json")
     ap.add_argument("--parallel-jobs", type=int, default=1, metavar="N",
                     help="with --table-wall-s: jobs that ran side by side")
+    ap.add_argument("--alone", nargs="+", type=Path, metavar="DIR",
+                    help="with --table-wall-s: some of the jobs run again one at a time on the "
+                         "same machine, to compare walls and trials")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--planner", default="chs")
     ap.add_argument("--predictor", default="none")
@@ -198,6 +241,8 @@ def add_arguments(ap):
 
 
 def run(args) -> int:
+    if getattr(args, "alone", None) and args.table_wall_s is None:
+        raise SystemExit("error: --alone compares with a table run: give --table-wall-s too")
     if args.from_trials:
         record = from_trials(args.from_trials)
         OUT.mkdir(parents=True, exist_ok=True)
@@ -213,6 +258,13 @@ def run(args) -> int:
                 raise SystemExit(f"error: --table-wall-s must be > 0 and --parallel-jobs >= 1, "
                                  f"got {args.table_wall_s} and {args.parallel_jobs}")
             table = table_record(record, args.from_trials, args.table_wall_s, args.parallel_jobs)
+            if getattr(args, "alone", None):
+                table |= alone_record(table, args.from_trials, args.alone)
+                for job, both in table["alone"].items():
+                    print(f"{job}: {both['wall_s_alone']} s alone, {both['wall_s_side_by_side']} s "
+                          f"side by side, {both['differing_trials']} of {both['trials']} trials differ")
+                print(f"job by job (estimate): {table['job_by_job_estimate_s']} s, "
+                      f"{table['speedup_estimate']}x the run's {args.table_wall_s} s")
             device = table["device"]
             path = OUT / f"table1_{slug(device)}.json"
             path.write_text(json.dumps(table, indent=1) + "\n")

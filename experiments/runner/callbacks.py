@@ -38,6 +38,6 @@ class ReportFailure(Callback):
             return
         name = config.hydra.job.override_dirname or config.hydra.job.name
         try:
-            job_return.return_value  # a failed job's value is its exception, raised here
+            _ = job_return.return_value  # a failed job's value is its exception, raised here
         except BaseException as err:  # noqa: BLE001 (reported, and Hydra raises it again)
             print(f"job failed: {name}: {type(err).__name__}: {err}", flush=True)

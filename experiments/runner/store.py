@@ -80,6 +80,21 @@ wall-clock limit, `plan_capacity` its node table filling up, `plan_budget` its d
 expansion budget (`loop.plan_max_expansions`) spent; `hardware_<reason>` a real arm's trial
 that ended on a fault, SIGINT or SIGTERM (`blindjax.hardware.faults.FAULT_REASONS`)."""
 
+CLOCK_COLUMNS = ("plan_s", "plan_wall_s", "pred_s", "contact_s", "total_s", "batch_wall_s",
+                 "n_devices")
+"""Columns a clock or the placement measured: the only ones that may differ between two runs of
+the same trial under the deterministic plan budget (side by side or alone, any batch size)."""
+
+
+def differing_trials(rows_a: list[dict], rows_b: list[dict]) -> list[int]:
+    """Scene indices whose trials differ in any column but CLOCK_COLUMNS, or that only one of
+    the two tables holds."""
+    strip = lambda r: {k: v for k, v in r.items() if k not in CLOCK_COLUMNS}  # noqa: E731
+    a = {r["scene_index"]: strip(r) for r in rows_a}
+    b = {r["scene_index"]: strip(r) for r in rows_b}
+    return sorted(i for i in a.keys() | b.keys() if a.get(i) != b.get(i))
+
+
 VARIANT_COLUMNS = ("domain", "planner", "predictor", "backend")
 TRIALS_FILE = "trials.parquet"
 PARTS_DIR = "trials_parts"

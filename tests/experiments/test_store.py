@@ -313,3 +313,15 @@ def test_file_without_another_column_is_an_error(tmp_path, in_parts):
     pq.write_table(old_rows([0]).drop_columns(["exec_s"]), path)
     with pytest.raises(ValueError, match=f"{path.name}: missing column 'exec_s'"):
         TrialStore(tmp_path).read()
+
+
+def test_differing_trials_ignore_only_the_clocks_columns():
+    from experiments.runner.store import CLOCK_COLUMNS, differing_trials
+
+    base = {"scene_index": 0, "num_iters": 3, "success": True, "exec_s": 87.9, "failure": ""}
+    a = [base | {k: 1.0 for k in CLOCK_COLUMNS}, base | {"scene_index": 1}]
+    b = [base | {k: 2.0 for k in CLOCK_COLUMNS}, base | {"scene_index": 1, "exec_s": 58.6},
+         base | {"scene_index": 2}]
+    # scene 1: a column of the trial itself (exec_s) differs; scene 2: in one table only
+    assert differing_trials(a, b) == [1, 2]
+    assert differing_trials(a, a[::-1]) == []

@@ -38,12 +38,12 @@ def test_from_trials_splits_batches_in_scene_order(tmp_path):
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def _job(root, name, n_iters, wall_s, device="NVIDIA H100 80GB HBM3"):
+def _job(root, name, n_iters, wall_s, device="NVIDIA H100 80GB HBM3", plan_s=1.0):
     job = root / name
-    job.mkdir()
-    domain, planner = name.split("-")
+    job.mkdir(parents=True)
+    domain, planner = name.split("-")[:2]
     rows = [{"scene_index": i, "num_iters": n, "domain": domain, "planner": planner,
-             "predictor": "none"} for i, n in enumerate(n_iters)]
+             "predictor": "none", "plan_s": plan_s} for i, n in enumerate(n_iters)]
     pq.write_table(pa.Table.from_pylist(rows), job / "trials.parquet")
     (job / "config.yaml").write_text(f"batch_size: {len(n_iters)}\n")
     (job / "compile.json").write_text(f'{{"device": "{device}", "wall_s": {wall_s}}}')
@@ -62,6 +62,40 @@ def test_the_table_record_names_the_device_and_every_jobs_wall(tmp_path, monkeyp
     assert got["parallel_jobs"] == 2
     assert [j["wall_s"] for j in got["jobs"].values()] == [100.0, 50.5]
     assert got["lane_utilization"] == round((4 + 4) / (2 * 3 + 2 * 2), 4)
+
+
+def test_jobs_run_again_alone_are_compared_by_wall_and_trial(tmp_path, monkeypatch):
+    monkeypatch.setattr(B, "OUT", tmp_path / "bench")
+    packed = [_job(tmp_path, "pipes-chs-p2", [3, 1], 100.0), _job(tmp_path, "shelf-cmax-p2", [2, 2], 80.0)]
+    # alone: the same trials but the clock's columns (plan_s), and one trial that differs
+    alone = [_job(tmp_path / "alone", "pipes-chs", [3, 1], 30.0, plan_s=0.2),
+             _job(tmp_path / "alone", "shelf-cmax", [2, 5], 50.0)]
+    args = argparse.Namespace(from_trials=packed, table_wall_s=100.0, parallel_jobs=2,
+                              alone=alone, scenes=8)
+    assert B.run(args) == 0
+    got = json.loads((tmp_path / "bench" / "table1_nvidia-h100-80gb-hbm3.json").read_text())
+    both = got["alone"]
+    assert both["pipes/chs+none"]["differing_trials"] == 0
+    assert both["pipes/chs+none"]["wall_s_alone"] == 30.0
+    assert both["pipes/chs+none"]["wall_s_side_by_side"] == 100.0
+    assert both["shelf/cmax+none"]["differing_trials"] == 1
+    assert both["shelf/cmax+none"]["first_differing_scenes"] == [1]
+    assert got["alone_mean_wall_s"] == 40.0 and got["job_by_job_estimate_s"] == 80.0
+    assert got["speedup_estimate"] == 0.8
+
+
+def test_jobs_alone_from_another_device_or_job_are_refused(tmp_path):
+    packed = [_job(tmp_path, "pipes-chs-p2", [3, 1], 100.0)]
+    table = B.table_record(B.from_trials(packed), packed, 100.0, 2)
+    other_gpu = [_job(tmp_path / "a", "pipes-chs", [3, 1], 30.0, device="NVIDIA H200")]
+    with pytest.raises(SystemExit, match="alone ran on NVIDIA H200"):
+        B.alone_record(table, packed, other_gpu)
+    other_job = [_job(tmp_path / "b", "shelf-chs", [3, 1], 30.0)]
+    with pytest.raises(SystemExit, match="shelf/chs\\+none, which the table's jobs do not hold"):
+        B.alone_record(table, packed, other_job)
+    with pytest.raises(SystemExit, match="give --table-wall-s"):
+        B.run(argparse.Namespace(from_trials=packed, table_wall_s=None, parallel_jobs=1,
+                                 alone=other_job, scenes=8))
 
 
 def test_a_table_of_jobs_from_two_devices_is_refused(tmp_path):

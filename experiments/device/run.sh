@@ -19,7 +19,8 @@
 #                           side by side (hydra/launcher=joblib) into
 #                           results/device/sweep/DOMAIN-PLANNER-PREDICTOR-pJOBS; then
 #                           results/bench/table1_<device>.json (the run's wall time, each job's,
-#                           lane utilization); a failed job is named and the others kept
+#                           lane utilization); a failed job is named and the others kept; the
+#                           diffusion jobs run after the others, DIFF_JOBS (1) at a time
 #   mjx:DOMAIN/PLANNER/CONTACT
 #                           a backend=mjx job of ROW_N (100) scenes at BATCH into
 #                           results/device/sweep/DOMAIN-PLANNER-mjx-CONTACT; MJX_LOOP: its loop
@@ -104,14 +105,23 @@ calibrate() {
   done
 }
 
+table1_jobs() {  # LABEL N_JOBS PREDICTORS: one Hydra sweep of the table's jobs, N_JOBS at a time
+  TAIL=${TAIL:-20} stage "table1:$1 ($3, $2 at a time)" "$(left)" python3 -m experiments.run \
+    experiment=table1 domain="${T_DOMAINS:-pipes,shelf}" planner="${T_PLANNERS:-chs,cmax,wunknown}" \
+    predictor="$3" n_scenes="${N:-200}" batch_size="${BATCH:-200}" \
+    hydra/launcher=joblib hydra.launcher.n_jobs="$2" hydra.sweep.dir="$SWEEP" \
+    "hydra.sweep.subdir=\${domain.name}-\${planner.name}-\${predictor.name}-p$1"
+}
+
 table1() {  # JOBS: the whole table, JOBS jobs at a time, and its record
-  local nj=$1 t0 wall dirs=() d
+  # The diffusion jobs run apart, DIFF_JOBS (1) at a time: their sampler is compute-bound and,
+  # beside the planners' jobs, stretched one plan call 0.12 s -> 112 s (H200, 2026-12-24).
+  local nj=$1 t0 wall dirs=() d p rest=() diff=0
+  IFS=, read -r -a preds <<< "${PREDICTORS:-none}"
+  for p in "${preds[@]}"; do if [ "$p" = diffusion ]; then diff=1; else rest+=("$p"); fi; done
   t0=$(date +%s)
-  TAIL=${TAIL:-20} stage "table1:$nj" "$(left)" python3 -m experiments.run experiment=table1 \
-    domain="${T_DOMAINS:-pipes,shelf}" planner="${T_PLANNERS:-chs,cmax,wunknown}" \
-    predictor="${PREDICTORS:-none}" n_scenes="${N:-200}" batch_size="${BATCH:-200}" \
-    hydra/launcher=joblib hydra.launcher.n_jobs="$nj" hydra.sweep.dir="$SWEEP" \
-    "hydra.sweep.subdir=\${domain.name}-\${planner.name}-\${predictor.name}-p$nj"
+  [ "${#rest[@]}" -eq 0 ] || table1_jobs "$nj" "$nj" "$(IFS=,; echo "${rest[*]}")"
+  [ "$diff" = 0 ] || table1_jobs "$nj" "${DIFF_JOBS:-1}" diffusion
   wall=$(($(date +%s) - t0))
   echo "table1:$nj domains=${T_DOMAINS:-pipes,shelf} planners=${T_PLANNERS:-chs,cmax,wunknown}" \
     "predictors=${PREDICTORS:-none} n_scenes=${N:-200} batch=${BATCH:-200} wall_s=$wall" \

@@ -80,7 +80,7 @@ def from_trials(job_dirs: list[Path]) -> dict:
         trials = job_dir / "trials.parquet"
         if not trials.exists():
             raise SystemExit(f"error: {job_dir} holds no trials.parquet")
-        rows = sorted(pq.read_table(trials).to_pylist(), key=lambda r: r["scene_index"])
+        rows = sorted(_rows(job_dir), key=lambda r: r["scene_index"])
         n_iters = np.asarray([r["num_iters"] for r in rows], np.int64)
         b = _batch_size(job_dir, len(rows))
         batches = [n_iters[k:k + b] for k in range(0, len(n_iters), b)]
@@ -100,9 +100,8 @@ def from_trials(job_dirs: list[Path]) -> dict:
                     "lane-iterations of lock-step batches; from the trials' num_iters alone"}
 
 
-def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
-                 parallel_jobs: int) -> dict:
-    """One Table I run: the lane-utilization record with each job's wall time and the run's."""
+def _walls_and_device(job_dirs: list[Path]) -> tuple[dict[str, float], str]:
+    """Each job's wall time and the one device they all ran on (their compile.json)."""
     walls, devices = {}, set()
     for job_dir in job_dirs:
         path = job_dir / "compile.json"
@@ -113,10 +112,17 @@ def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
         devices.add(run.get("device"))
     if len(devices) != 1:
         raise SystemExit(f"error: the jobs ran on different devices: {sorted(map(str, devices))}")
+    return walls, devices.pop()
+
+
+def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
+                 parallel_jobs: int) -> dict:
+    """One Table I run: the lane-utilization record with each job's wall time and the run's."""
+    walls, device = _walls_and_device(job_dirs)
     jobs = {k: {"job": j["job"], "trials": j["trials"], "batch_size": j["batch_size"],
                 "wall_s": walls[k], "lane_utilization": j["lane_utilization"]}
             for k, j in record["jobs"].items()}
-    return {"device": devices.pop(), "jobs": jobs, "n_jobs": len(jobs),
+    return {"device": device, "jobs": jobs, "n_jobs": len(jobs),
             "parallel_jobs": parallel_jobs, "table_wall_s": table_wall_s,
             "sum_of_job_walls_s": round(sum(walls.values()), 1),
             "lane_utilization": record["all_jobs"]["lane_utilization"],
@@ -133,18 +139,16 @@ def alone_record(table: dict, job_dirs: list[Path], alone_dirs: list[Path]) -> d
     and the job-by-job estimate of the whole run (the jobs' count x the mean wall alone)."""
     packed = {table["jobs"][_job_key(d)]["job"]: d for d in job_dirs}
     alone_jobs = from_trials(alone_dirs)["jobs"]
-    walls_alone = table_record({"jobs": alone_jobs, "all_jobs": {"lane_utilization": None}},
-                               alone_dirs, 1.0, 1)
-    if walls_alone["device"] != table["device"]:
-        raise SystemExit(f"error: the jobs alone ran on {walls_alone['device']}, "
-                         f"the table on {table['device']}")
+    walls_alone, device = _walls_and_device(alone_dirs)
+    if device != table["device"]:
+        raise SystemExit(f"error: the jobs alone ran on {device}, the table on {table['device']}")
     both = {}
     for d in alone_dirs:
         job = alone_jobs[_job_key(d)]["job"]
         if job not in packed:
             raise SystemExit(f"error: {d} ran {job}, which the table's jobs do not hold")
         differ = differing_trials(_rows(d), _rows(packed[job]))
-        both[job] = {"alone_dir": _job_key(d), "wall_s_alone": walls_alone["jobs"][_job_key(d)]["wall_s"],
+        both[job] = {"alone_dir": _job_key(d), "wall_s_alone": walls_alone[_job_key(d)],
                      "wall_s_side_by_side": table["jobs"][_job_key(packed[job])]["wall_s"],
                      "trials": alone_jobs[_job_key(d)]["trials"], "differing_trials": len(differ),
                      "first_differing_scenes": differ[:10]}

@@ -226,7 +226,10 @@ class Predictor(Protocol):
 
     name: the registered name. informative: True when the estimate carries knowledge beyond
     the partial map (a learned model); the occupancy penalty β of CHS and CMAX applies only
-    then (`blindjax.planning.costs.CostConfig.uses_occupancy`).
+    then (`blindjax.planning.costs.CostConfig.uses_occupancy`). Optional `running_only`
+    (default False): the loop hands it only the scenes still running, gathered into a batch
+    of a power-of-two size (`blindjax.loop.running_lanes`); for a predictor whose cost grows
+    with the scenes it is given (the diffusion sampler), not one a single cheap pass serves.
     """
 
     name: str

@@ -168,6 +168,17 @@ def shard_scenes(tree, mesh: Mesh | None):
     return jax.tree.map(lambda x: jax.device_put(x, spec), tree)
 
 
+def running_lanes(active, multiple: int = 1) -> tuple[np.ndarray, int]:
+    """The lanes a `running_only` predictor samples: the running scenes' indices, padded by
+    repeating the first to the next power of two (at least `multiple`, at most the batch), so
+    that a batch compiles the sampler for a few sizes only; and how many are real."""
+    idx = np.flatnonzero(np.asarray(active))
+    b, n = len(active), len(idx)
+    size = max(int(multiple), 1 << max(n - 1, 0).bit_length())
+    size = b if size >= b else -(-size // multiple) * multiple
+    return np.concatenate([idx, np.full(size - n, idx[0] if n else 0, idx.dtype)]), n
+
+
 def _pad_scenes(tree, n: int):
     """Repeat the last scene so that the leading axis has length n."""
     return jax.tree.map(
@@ -233,17 +244,28 @@ class Loop:
         restored (free 0, contact 1; `occupancy.reimpose_known`)."""
         return paste(w, reimpose_known(pred, self._crop(free), self._crop(contact)), self.offset)
 
-    def predict(self, belief: Belief, unknown, keys, truth=None) -> Belief:
+    def predict(self, belief: Belief, unknown, keys, truth=None, active=None) -> Belief:
         """Ŵ = predictor(partial map) inside the unknown region, known voxels re-imposed.
         truth: the truth a `needs_truth` predictor reads (None for every other).
+        active: (B,) bool, the scenes still running; a `running_only` predictor is given those
+        only (`running_lanes`) and the others keep their Ŵ. None = every scene.
 
         Raises ValueError when the predictor returns the wrong shape, NaN or values outside
         [0, 1] (checked on the host: one small reduction per call).
         """
         w = self._partial(belief.free, belief.contact, unknown)
         maps = self._crop(w)
-        pred = self.predictor(maps, keys, truth) if self.needs_truth else self.predictor(maps, keys)
-        check_prediction(self.predictor.name, pred, maps.shape)
+        if (active is not None and getattr(self.predictor, "running_only", False)
+                and not np.all(active)):
+            n_dev = 1 if self.mesh is None else self.mesh.size
+            idx, n = running_lanes(active, n_dev)
+            some = self.predictor(maps[idx], keys[idx])
+            check_prediction(self.predictor.name, some, (len(idx),) + maps.shape[1:])
+            pred = self._crop(belief.estimate).at[idx[:n]].set(some[:n])
+        else:
+            pred = (self.predictor(maps, keys, truth) if self.needs_truth
+                    else self.predictor(maps, keys))
+            check_prediction(self.predictor.name, pred, maps.shape)
         return belief.replace(estimate=self._reimpose(w, pred, belief.free, belief.contact))
 
     def with_levels(self, belief: Belief) -> Belief:
@@ -423,7 +445,7 @@ class Loop:
             n_active = int(active.sum())
             it_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(keys, it)
             pred_keys = jax.vmap(jax.random.fold_in, in_axes=(0, None))(it_keys, 1)
-            belief = self.predict(belief, unknown, pred_keys, truth)
+            belief = self.predict(belief, unknown, pred_keys, truth, active)
             jax.block_until_ready(belief.estimate)
             pred_s = time.perf_counter() - t
             m["pred_s"][active] += pred_s / n_active

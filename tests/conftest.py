@@ -72,7 +72,7 @@ def pytest_runtest_protocol(item, nextitem):
 # the heavy files go first and the light ones fill in at the end (longest job first keeps the
 # last worker from running alone for minutes). A file not listed counts as light.
 FILE_SECONDS = {
-    "tests/test_loop.py": 435, "tests/experiments/test_run.py": 249,
+    "tests/test_loop.py": 500, "tests/experiments/test_run.py": 249,
     "tests/world/test_scenes.py": 186, "tests/experiments/test_contact_eval.py": 164,
     "tests/contact/test_cpf.py": 152, "tests/hardware/test_end_to_end.py": 143,
     "tests/experiments/test_own_domain.py": 120, "tests/experiments/test_apps.py": 20,

@@ -11,7 +11,7 @@ import blindjax.robot as R
 from blindjax import sim
 from blindjax import world as W
 from blindjax.contact import CPFLocalizer, OracleLocalizer
-from blindjax.loop import Loop, LoopConfig, Task
+from blindjax.loop import Loop, LoopConfig, Task, running_lanes
 from blindjax.occupancy.partial_map import contact_marks, partial_map
 from blindjax.planning import search
 from blindjax.planning.lattice import action_delta
@@ -312,6 +312,63 @@ def test_known_voxels_are_reimposed_after_prediction(task):
     want[free] = 0.0
     np.testing.assert_allclose(w, want, atol=1e-7)
     assert not make_loop("chs").uses_estimate and make_loop("wunknown").uses_estimate
+
+
+class KeyedNoise:
+    """An informative, keyed predictor (each unknown voxel 0.9 x its scene key's uniform draw)
+    that records the batch it is handed; `running_only` as declared."""
+
+    name = "keyed-noise"
+    informative = True
+
+    def __init__(self, running_only):
+        self.running_only, self.sizes = running_only, []
+
+    def __call__(self, maps, keys):
+        self.sizes.append(maps.shape[0])
+        noise = jax.vmap(lambda k: jax.random.uniform(k, maps.shape[1:]))(keys)
+        return jnp.where(maps == 0.5, 0.9 * noise, maps)
+
+
+def test_a_running_only_predictor_sees_the_running_scenes_and_changes_no_trial(task):
+    """Handed the running scenes only (gathered to a power-of-two batch), a keyed predictor
+    gives every trial what it gives on the whole batch: each scene keeps its own key."""
+    seeds = np.array([7, 8, 9])
+    runs = {}
+    for running_only in (True, False):
+        pred = KeyedNoise(running_only)
+        m, belief = make_loop("chs", max_iters=3, predictor=pred).run(*task, seeds,
+                                                                     return_belief=True)
+        runs[running_only] = (m, belief, pred.sizes)
+    (packed, pb, sizes), (whole, wb, whole_sizes) = runs[True], runs[False]
+    assert set(whole_sizes) == {3}
+    assert 2 in sizes and max(sizes) == 3, sizes  # scene 1 ends first; 2 then run
+    for k in ("success", "num_iters", "num_contacts", "expansions", "failure"):
+        np.testing.assert_array_equal(packed[k], whole[k], err_msg=k)
+    np.testing.assert_allclose(packed["path_length"], whole["path_length"], rtol=1e-6)
+    last = int(np.argmax(packed["num_iters"]))  # running to the end: predicted alike throughout
+    np.testing.assert_array_equal(np.asarray(pb.estimate[last]), np.asarray(wb.estimate[last]))
+
+
+@pytest.mark.parametrize("lanes, multiple, want", [
+    ([1, 1, 1, 1, 1, 0, 0, 0], 1, [0, 1, 2, 3, 4, 0, 0, 0]),  # 5 -> 8, the whole batch
+    ([0, 1, 0, 0, 0, 0, 0, 0], 1, [1]),
+    ([0, 1, 0, 0, 0, 0, 0, 0], 2, [1, 1]),  # at least one lane a device
+    ([0, 0, 1, 0, 1, 1, 0, 0, 0, 0], 1, [2, 4, 5, 2]),  # 3 -> 4
+])
+def test_running_lanes_pad_to_a_power_of_two(lanes, multiple, want):
+    idx, n = running_lanes(np.array(lanes, bool), multiple)
+    np.testing.assert_array_equal(idx, want)
+    assert n == sum(lanes)
+
+
+def test_running_lanes_of_a_large_batch_stay_within_it():
+    active = np.zeros(100, bool)
+    for n, size in ((37, 64), (64, 64), (65, 100), (1, 4)):
+        active[:] = False
+        active[:n] = True
+        idx, got = running_lanes(active, 4)
+        assert (len(idx), got) == (size, n) and len(idx) % 4 == 0
 
 
 @pytest.mark.parametrize("out, message", [

@@ -133,6 +133,7 @@ class DiffusionPredictor(LearnedPredictor):
 
     name = "diffusion"
     keyed = True
+    running_only = True  # compute-bound: ~0.135 s a scene an iteration on an H100 at any batch
 
     def __init__(self, domain: str, config: DiffusionPredictorConfig = DiffusionPredictorConfig()):
         super().__init__(domain, config)

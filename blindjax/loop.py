@@ -248,7 +248,8 @@ class Loop:
         """Ŵ = predictor(partial map) inside the unknown region, known voxels re-imposed.
         truth: the truth a `needs_truth` predictor reads (None for every other).
         active: (B,) bool, the scenes still running; a `running_only` predictor is given those
-        only (`running_lanes`) and the others keep their Ŵ. None = every scene.
+        only (`running_lanes`) and the others keep their Ŵ (one that reads the truth is given
+        every scene). None = every scene.
 
         Raises ValueError when the predictor returns the wrong shape, NaN or values outside
         [0, 1] (checked on the host: one small reduction per call).
@@ -256,7 +257,7 @@ class Loop:
         w = self._partial(belief.free, belief.contact, unknown)
         maps = self._crop(w)
         if (active is not None and getattr(self.predictor, "running_only", False)
-                and not np.all(active)):
+                and not self.needs_truth and not np.all(active)):
             n_dev = 1 if self.mesh is None else self.mesh.size
             idx, n = running_lanes(active, n_dev)
             some = self.predictor(maps[idx], keys[idx])

@@ -256,17 +256,16 @@ class Loop:
         """
         w = self._partial(belief.free, belief.contact, unknown)
         maps = self._crop(w)
+        lanes = None
         if (active is not None and getattr(self.predictor, "running_only", False)
                 and not self.needs_truth and not np.all(active)):
-            n_dev = 1 if self.mesh is None else self.mesh.size
-            idx, n = running_lanes(active, n_dev)
-            some = self.predictor(maps[idx], keys[idx])
-            check_prediction(self.predictor.name, some, (len(idx),) + maps.shape[1:])
-            pred = self._crop(belief.estimate).at[idx[:n]].set(some[:n])
-        else:
-            pred = (self.predictor(maps, keys, truth) if self.needs_truth
-                    else self.predictor(maps, keys))
-            check_prediction(self.predictor.name, pred, maps.shape)
+            lanes = running_lanes(active, 1 if self.mesh is None else self.mesh.size)
+            maps, keys = maps[lanes[0]], keys[lanes[0]]
+        pred = self.predictor(maps, keys, truth) if self.needs_truth else self.predictor(maps, keys)
+        check_prediction(self.predictor.name, pred, maps.shape)
+        if lanes is not None:
+            idx, n = lanes
+            pred = self._crop(belief.estimate).at[idx[:n]].set(pred[:n])
         return belief.replace(estimate=self._reimpose(w, pred, belief.free, belief.contact))
 
     def with_levels(self, belief: Belief) -> Belief:

@@ -23,6 +23,7 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
     stages = (("plan", "Plan", "tab:blue"), ("exec", "Exec", "tab:orange"),
               ("pred", "Pred", "tab:green"))
     x = np.arange(len(rows))
+    top = 0.0
     for ax, domain in zip(axes[0], domains):
         bottom = np.zeros(len(rows))
         for metric, name, color in stages:
@@ -30,6 +31,7 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
                           else 0.0 for r in rows])
             ax.bar(x, h, bottom=bottom, color=color, label=name, width=0.7)
             bottom += h
+        top = max(top, bottom.max())
         for i, r in enumerate(rows):
             if (*r, domain) not in cells:
                 ax.text(i, 0, "no trials", ha="center", va="bottom", rotation=90, fontsize=8)
@@ -38,9 +40,13 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
             xs = [i for i, v in enumerate(ref) if v is not None]
             ax.scatter(xs, [ref[i][5] for i in xs], marker="_", s=400, color="black",
                        label="Paper total", zorder=3)
+            top = max([top] + [ref[i][5] for i in xs])
         ax.set_title(domain_title(domain))
         ax.set_xticks(x, [label(*r) for r in rows], rotation=30, ha="right")
         ax.grid(axis="y", alpha=0.3)
+    # A stacked bar's zero-height top segment pins autoscaling at the tallest total: set the
+    # headroom by hand so that bar does not touch the frame.
+    axes[0][0].set_ylim(0, 1.06 * top if top > 0 else 1.0)
     axes[0][0].set_ylabel("Mean time per trial (s)")
     handles, labels = axes[0][-1].get_legend_handles_labels()
     fig.legend(handles, labels, loc="upper center", ncol=len(labels), fontsize=8, frameon=False)

@@ -14,6 +14,7 @@ from blindjax.contact import CPFLocalizer, OracleLocalizer
 from blindjax.loop import Loop, LoopConfig, Task, running_lanes
 from blindjax.occupancy.partial_map import contact_marks, partial_map
 from blindjax.planning import search
+from blindjax.planning.chs import CHSConfig
 from blindjax.planning.lattice import action_delta
 from blindjax.planning.search import SearchSettings
 from blindjax.sim.geometric import GeometricWorld
@@ -68,7 +69,8 @@ def task():
     return build_task()
 
 
-def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None, backend=None, **loop_kw):
+def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None, backend=None,
+              planner_config=None, **loop_kw):
     loop_kw = {"plan_timeout_s": 120.0, "contact_mark": "snapped", **loop_kw}
     search_kw = {"eps": 3.0, "capacity": 2 ** 15}
     for key, field in (("plan_timeout_s", "timeout_s"), ("plan_max_expansions", "max_expansions")):
@@ -76,7 +78,7 @@ def make_loop(planner="chs", max_iters=6, mesh=None, predictor=None, backend=Non
             search_kw[field] = loop_kw.pop(key)
     cfg = LoopConfig(max_iters=max_iters, search=SearchSettings(**search_kw), **loop_kw)
     executor = sim.GeometricBackend(GRID, ROBOT, backend or sim.GeometricConfig())
-    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, planner=PLANNERS.make(planner, GRID, ROBOT),
+    return Loop(GRID, ROBOT, cfg, OFFSET, SHAPE, planner=PLANNERS.make(planner, GRID, ROBOT, config=planner_config),
                 executor=executor, localizer=OracleLocalizer(GRID, ROBOT), predictor=predictor,
                 mesh=mesh)
 
@@ -337,8 +339,10 @@ def test_a_running_only_predictor_sees_the_running_scenes_and_changes_no_trial(t
     runs = {}
     for running_only in (True, False):
         pred = KeyedNoise(running_only)
-        m, belief = make_loop("chs", max_iters=3, predictor=pred).run(*task, seeds,
-                                                                     return_belief=True)
+        # The gather needs scenes that end at different iterations: at beta 1 scene 1 ends
+        # first (at the default, 3, the three end together).
+        loop = make_loop("chs", max_iters=3, predictor=pred, planner_config=CHSConfig(beta=1.0))
+        m, belief = loop.run(*task, seeds, return_belief=True)
         runs[running_only] = (m, belief, pred.sizes)
     (packed, pb, sizes), (whole, wb, whole_sizes) = runs[True], runs[False]
     assert set(whole_sizes) == {3}

@@ -39,14 +39,17 @@ from blindjax.world import VoxelGrid, link_voxels, swept_margin
 @dataclasses.dataclass(frozen=True)
 class CHSConfig(CostConfig):
     """alpha: CHS weight, c_CHS = alpha (1/P - 1); 10 as UM-ARM-Lab's CHS (alpha >> beta, as in
-      the paper). beta: weight of c_W, only with an informative (learned) predictor.
+      the paper). beta: weight of c_W, only with an informative (learned) predictor; 3 was
+      chosen with the shipped CNN on the 24 calibration scenes a domain (iterations cut 1.20x /
+      1.34x against beta 1's 1.13x / 1.19x) and held on 24 fresh ones (1.31x / 1.29x):
+      `results/tables/ceiling_cpu/README.md`.
     count_samples: the samples (the last `count_samples` of n_samples) on which |S(e) ∩ κ| is
       counted, and count_near: how many of those sphere samples (the nearest to any κ's box) are
       tested: both give a lower bound of the full count, so CHS never prunes on it falsely.
     """
 
     alpha: float = 10.0
-    beta: float = 1.0
+    beta: float = 3.0
     count_samples: int = 2
     count_near: int = 16
 

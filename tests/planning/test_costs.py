@@ -252,6 +252,36 @@ def test_wunknown_can_prune_a_free_edge_from_a_noisy_contact():
     assert c_van[0] == pytest.approx(c_dist, rel=1e-6)
 
 
+@pytest.mark.parametrize("planner, config", [("chs", chs.CHSConfig), ("cmax", cmax.CMAXConfig)])
+def test_beta_enters_the_cost_linearly_and_only_with_a_predictor(planner, config):
+    """Eq. 4's beta c_W term: without a predictor every beta gives the predictor-free cost (so
+    the predictor-free rows do not depend on it, whatever the default); with one, the extra
+    cost over beta 0 is beta times that of beta 1, and positive on an edge that sweeps Ŵ."""
+    rng = np.random.default_rng(5)
+    q0, q1, a = random_edges(rng, 32)
+    sph = np.asarray(R.link_spheres(ROBOT, q1[0]))
+    idx = np.asarray(GRID.world_to_index(sph[:, :3]))
+    inside = np.all((idx >= 0) & (idx < np.array(GRID.shape)), axis=1)
+    estimate = np.zeros(GRID.shape, np.float32)
+    estimate[tuple(idx[np.argmax(inside)])] = 0.7  # below Ŵ's 0.8: biases, does not prune
+    data = costs.empty_cost_data(GRID, 0, 8, 1).replace(
+        level_dist=costs.level_distance_fields(GRID, jnp.asarray(estimate), W.distance_field))
+    args = (data, jnp.asarray(q0), jnp.asarray(q1), jnp.zeros((32, 6), jnp.int32), jnp.asarray(a))
+
+    def cost(beta, with_predictor):
+        model = PLANNERS.make(planner, GRID, ROBOT, config=config(beta=beta))
+        fn = model.make_edge_cost(with_predictor=with_predictor, resolution=np.full(6, 0.05))
+        return np.asarray(jax.jit(fn)(*args))
+
+    free = cost(0.0, False)
+    for beta in (1.0, 3.0, config().beta):
+        np.testing.assert_array_equal(cost(beta, False), free)
+    base, one, three = cost(0.0, True), cost(1.0, True), cost(3.0, True)
+    np.testing.assert_array_equal(base, free)
+    assert one[0] > base[0]
+    np.testing.assert_allclose(three - base, 3 * (one - base), rtol=1e-4, atol=1e-6)
+
+
 def test_freespace_treats_unknown_as_free_and_contact_marks_as_occupied():
     """The free-space assumption on a partial map (unknown 0.5, one contact mark 1.0): an edge
     costs exactly its length unless its swept volume meets the mark (`edge_collision` against

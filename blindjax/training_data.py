@@ -4,7 +4,11 @@ One sample: a random scene, 1–7 random actions executed with the geometric bac
 oracle localizer (the loop's own stages), folded into a partial map by the loop's own rule
 (`occupancy.partial_map.update_map`, with the loop's contact-mark settings: `Generator`'s `loop`),
 and the target: the occupancy of the objects the robot touched, every other voxel free (the
-paper restricts supervision to the interacted objects). It composes stages, as the loop does,
+paper restricts supervision to the interacted objects; `DataConfig.label="all"`, every object
+of the scene touched or not, is a departure from the paper, for the question whether a model of
+the objects not yet touched helps more: on the CPU ceiling scenes the `predictor=truth` bound of
+every object cuts CHS's iterations 3.64x / 2.22x on pipes / shelves, that of the touched objects
+1.13x / 1.30x, at beta 1: `results/tables/ceiling_cpu/`). It composes stages, as the loop does,
 so it sits beside the loop; how samples are stored is `blindjax.occupancy.data`.
 
 A "random action" is a straight joint-space motion, in `edges` equal edges, from where the
@@ -37,21 +41,26 @@ from blindjax.contact.oracle import OracleLocalizer
 from blindjax.errors import config_error
 from blindjax.loop import LoopConfig
 from blindjax.occupancy.partial_map import partial_map, update_map
+from blindjax.occupancy.truth import TRUTH_MODES
 from blindjax.sim.geometric import GeometricBackend, GeometricWorld
 from blindjax.world import crop, signed_distance
 from blindjax.world.scenes import ROLE, get_domain, sample_seeds
 from blindjax.world.scenes.common import STRUCTURE
 
+LABELS = TRUTH_MODES  # a model of either label is bounded by `predictor=truth` of that mode
+PAPER_LABEL = "interacted"
 _SPLIT_STRIDE = 1 << 30  # scene seeds of split s lie in [s * 2^30, (s + 1) * 2^30)
 
 
 @dataclasses.dataclass(frozen=True)
 class DataConfig:
-    """How a sample's actions are drawn (the module docstring gives the reasons).
+    """How a sample's actions are drawn (the module docstring gives the reasons), and its target.
 
     min_actions, max_actions: actions per sample, uniform (paper: 1–7).
     edges: edges per action (equal joint-space steps). noise_rad: std of the waypoint's
     joint noise. progress_min: the waypoint's witness fraction u ~ U(progress_min, 1).
+    label: the target, `interacted` (the objects touched: the paper's) or `all` (every object
+    but the known structure, touched or not: not the paper's).
     How a contact is marked is the loop's setting (`LoopConfig.contact_mark`), not this one's.
     """
 
@@ -60,6 +69,7 @@ class DataConfig:
     edges: int = 24
     noise_rad: float = 0.25
     progress_min: float = 0.3
+    label: str = PAPER_LABEL
 
     def __post_init__(self):
         if self.min_actions < 1:
@@ -73,6 +83,8 @@ class DataConfig:
             raise config_error("noise_rad", self.noise_rad, "finite and >= 0")
         if not 0 <= self.progress_min <= 1:
             raise config_error("progress_min", self.progress_min, "in [0, 1]")
+        if self.label not in LABELS:
+            raise config_error("label", self.label, f"one of {', '.join(LABELS)}")
 
 
 def contact_mark_of(loop: LoopConfig) -> dict:
@@ -182,7 +194,7 @@ class Generator:
             sd = signed_distance(p, centers)  # (X', Y', Z', N)
             return jnp.any((sd <= half) & t, axis=-1)
 
-        target = jax.vmap(target_of)(prims, touched)
+        target = jax.vmap(target_of)(prims, touched if cfg.label == "interacted" else obstacle)
         return partial == 0.0, partial == 1.0, target, n_actions
 
     def __call__(self, seeds: np.ndarray, keys: jax.Array):
@@ -197,4 +209,4 @@ class Generator:
                 "target": np.asarray(target), "n_actions": np.asarray(n_act)}
 
 
-__all__ = ["DataConfig", "Generator", "action_keys", "contact_mark_of", "scene_seed", "witness_at"]
+__all__ = ["LABELS", "PAPER_LABEL", "DataConfig", "Generator", "action_keys", "contact_mark_of", "scene_seed", "witness_at"]

@@ -41,6 +41,7 @@ from blindjax.occupancy import data as data_lib
 from blindjax.occupancy import metrics as metrics_lib
 from blindjax.occupancy.kinds import KINDS
 from blindjax.occupancy.learned import DiffusionPredictorConfig
+from blindjax.training_data import PAPER_LABEL
 from experiments.runner.app import compose, launch, one_line_errors
 from experiments.runner.app import value as resolved
 from experiments.runner.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
@@ -129,7 +130,13 @@ def train(run: dict) -> int:
     print(f"domain {run['domain']} settings (the data's manifest): "
           f"{domain_config or 'not recorded by this data set'}", flush=True)
     # the loop's contact-mark rule the maps were folded with (None: data made before it was kept)
-    contact_mark = json.loads((root / "manifest.json").read_text()).get("contact_mark")
+    manifest = json.loads((root / "manifest.json").read_text())
+    contact_mark = manifest.get("contact_mark")
+    # the target's label (data made before it was a choice: the paper's)
+    label = (manifest.get("data_config") or {}).get("label", PAPER_LABEL)
+    if label != PAPER_LABEL:
+        print(f"label {label}: not the paper's ({PAPER_LABEL}); the checkpoint records it and "
+              "every job that loads it says so", flush=True)
     xt, yt = data_lib.load_split(root, "train")
     if run["train_limit"]:
         xt, yt = xt[:run["train_limit"]], yt[:run["train_limit"]]
@@ -157,7 +164,7 @@ def train(run: dict) -> int:
               if prog["train_s"] else None,
               "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
-              "domain_config": domain_config, "contact_mark": contact_mark,
+              "domain_config": domain_config, "contact_mark": contact_mark, "label": label,
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
     if trainer.learned.sampled:
@@ -169,7 +176,8 @@ def train(run: dict) -> int:
                     shape=xs.shape[1:], metrics={"test": test, "baselines": base,
                                                  "epochs": prog["epoch"], "finished": done,
                                                  "domain_config": domain_config,
-                                                 "contact_mark": contact_mark})
+                                                 "contact_mark": contact_mark,
+                                                 "label": label})
     results = Path(run["results"])
     (results / "predictors").mkdir(parents=True, exist_ok=True)
     name = f"{trainer.kind}_{run['domain']}"

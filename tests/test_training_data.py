@@ -21,6 +21,9 @@ def test_settings_are_validated():
     with pytest.raises(ConfigError, match="max_actions"):
         data.DataConfig(min_actions=3, max_actions=2)
     assert "contact_mark" not in {f.name for f in dataclasses.fields(data.DataConfig)}  # the loop's
+    with pytest.raises(ConfigError, match="label.*one of interacted, all"):
+        data.DataConfig(label="touched")
+    assert data.DataConfig().label == data.PAPER_LABEL == "interacted"
 
 
 @pytest.mark.slow
@@ -40,3 +43,32 @@ def test_generated_samples_agree_with_the_true_scenes_and_reproduce():
     swapped = gen(data.scene_seed(0, 0, idx[::-1]), data.action_keys(0, 0, idx[::-1]))
     for key in ("free", "contact", "target"):
         np.testing.assert_array_equal(swapped[key][::-1], out[key])
+
+
+@pytest.mark.slow
+def test_the_every_object_label_is_the_rasterized_occupancy_of_every_object():
+    """label=all: the same actions and maps as the paper's label, and a target that is the
+    world's rasterizer on every object but the known structure (touched or not), a superset of
+    the touched objects' target."""
+    import jax
+    import jax.numpy as jnp
+
+    from blindjax import world as W
+    from blindjax.world.scenes.common import ROLE, STRUCTURE
+
+    idx = np.array([3, 4])
+    seeds, keys = data.scene_seed(0, 0, idx), data.action_keys(0, 0, idx)
+    touched = data.Generator("pipes")(seeds, keys)
+    gen = data.Generator("pipes", data.DataConfig(label="all"))
+    every = gen(seeds, keys)
+    for key in ("free", "contact", "n_actions"):
+        np.testing.assert_array_equal(every[key], touched[key])
+    assert not (touched["target"] & ~every["target"]).any()
+    scenes = gen.scenes(seeds)
+    for i in range(len(idx)):
+        prims = jax.tree.map(lambda x, i=i: x[i], scenes.primitives)
+        objects = jnp.asarray(ROLE[np.asarray(scenes.label[i])] != STRUCTURE)
+        want = np.asarray(scenes.crop_unknown(W.rasterize(scenes.grid, prims.replace(
+            valid=prims.valid & objects))))
+        assert want.any() and want.sum() > touched["target"][i].sum()
+        np.testing.assert_array_equal(every["target"][i], want)

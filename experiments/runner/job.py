@@ -26,7 +26,7 @@ from blindjax.hardware import HardwareFault, PathRefused, RTDEConfig
 from blindjax.hardware.scene import load_scene, scene_task
 from blindjax.loop import Task, scene_mesh, task_of
 from blindjax.planning import search
-from blindjax.training_data import contact_mark_of
+from blindjax.training_data import PAPER_LABEL, contact_mark_of
 from blindjax.world import scenes as scene_lib
 from experiments.runner.compiling import CompileLog, autotune_level
 from experiments.runner.config import RunSpec, resume_key
@@ -59,14 +59,17 @@ def job_mesh(devices: int | None):
 def trained_elsewhere(meta: dict | None, domain_config, loop=None) -> dict[str, tuple]:
     """{setting: (trained on, this job)} where a predictor checkpoint's training data (its
     model.json's metrics: the scenes' domain_config, the loop's contact_mark rule its maps
-    followed) differs from the job's domain settings or loop settings (what a checkpoint does
-    not record is not compared)."""
+    followed, its target label) differs from the job's domain settings, loop settings or the
+    paper's label (what a checkpoint does not record is not compared)."""
     metrics = (meta or {}).get("metrics") or {}
     differ = {}
     trained = metrics.get("domain_config")
     if trained is not None and domain_config is not None:
         here = json.loads(json.dumps(dataclasses.asdict(domain_config)))
         differ.update({k: (trained.get(k), v) for k, v in here.items() if trained.get(k) != v})
+    label = metrics.get("label")  # gen_data's label: not recorded before it had a choice
+    if label is not None and label != PAPER_LABEL:
+        differ["label"] = (label, PAPER_LABEL)
     marked = metrics.get("contact_mark")
     if marked is not None and loop is not None:
         for key, value in contact_mark_of(loop).items():

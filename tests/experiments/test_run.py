@@ -210,3 +210,9 @@ def test_a_checkpoint_whose_maps_followed_another_contact_mark_rule_is_named():
         "loop.contact_mark": ("snapped", "estimate")}
     assert R.trained_elsewhere(meta, None, LoopConfig(contact_mark="snapped")) == {}
     assert R.trained_elsewhere({"metrics": {}}, None, LoopConfig()) == {}  # not recorded
+
+
+def test_a_checkpoint_trained_on_another_label_than_the_papers_is_named():
+    assert R.trained_elsewhere({"metrics": {"label": "all"}}, None) == {
+        "label": ("all", "interacted")}
+    assert R.trained_elsewhere({"metrics": {"label": "interacted"}}, None) == {}

@@ -209,4 +209,5 @@ class Generator:
                 "target": np.asarray(target), "n_actions": np.asarray(n_act)}
 
 
-__all__ = ["LABELS", "PAPER_LABEL", "DataConfig", "Generator", "action_keys", "contact_mark_of", "scene_seed", "witness_at"]
+__all__ = ["LABELS", "PAPER_LABEL", "DataConfig", "Generator", "action_keys", "contact_mark_of",
+           "scene_seed", "witness_at"]

@@ -194,7 +194,7 @@ class Generator:
             sd = signed_distance(p, centers)  # (X', Y', Z', N)
             return jnp.any((sd <= half) & t, axis=-1)
 
-        target = jax.vmap(target_of)(prims, touched if cfg.label == "interacted" else obstacle)
+        target = jax.vmap(target_of)(prims, touched if cfg.label == PAPER_LABEL else obstacle)
         return partial == 0.0, partial == 1.0, target, n_actions
 
     def __call__(self, seeds: np.ndarray, keys: jax.Array):

@@ -38,9 +38,10 @@ def plot(cells, path: str | Path, paper: bool = False) -> None:
         if paper:
             ref = [PAPER.get(r, {}).get(domain) for r in rows]
             xs = [i for i, v in enumerate(ref) if v is not None]
-            ax.scatter(xs, [ref[i][5] for i in xs], marker="_", s=400, color="black",
-                       label="Paper total", zorder=3)
-            top = max([top] + [ref[i][5] for i in xs])
+            totals = [ref[i][5] for i in xs]
+            ax.scatter(xs, totals, marker="_", s=400, color="black", label="Paper total",
+                       zorder=3)
+            top = max([top] + totals)
         ax.set_title(domain_title(domain))
         ax.set_xticks(x, [label(*r) for r in rows], rotation=30, ha="right")
         ax.grid(axis="y", alpha=0.3)

@@ -2,6 +2,7 @@
 app over the same `domain` and `predictor` groups as `experiments.run` (conf/train.yaml):
 
     python -m experiments.train predictor=cnn domain=pipes [data=data/predictors epochs=40
+        init=results/checkpoints/cnn/pipes
         batch=32 lr=1e-3 patience=4 widths=[16,32,48,64] kernels=[7,5,3] n_points=4
         entropy_weight=0.01 max_minutes=9 seed=0 state=results/device/train
         out=<run dir>/checkpoints results=<run dir> eval_samples=8 test_limit=256]
@@ -13,7 +14,10 @@ The domain's settings are the data's (its manifest records them; training says w
 Every epoch (one pass over the training split) it validates, keeps the best parameters, and
 writes an orbax checkpoint of the whole training state under <state>/<predictor>/<domain>/
 (resumed from the last one on the next call: a run cut off after `max_minutes`, or by the
-machine, continues there). An epoch still running at `max_minutes` is cut there and validated
+machine, continues there). `init=CHECKPOINT_DIR` starts a run that has no such state from a
+checkpoint's parameters instead of a fresh model (fine-tuning a shipped model on your own
+domain, or going on from one whose training state is gone), with a fresh optimizer; the
+architecture keys must match the checkpoint's. An epoch still running at `max_minutes` is cut there and validated
 (its `fraction` of the training split is in the history). Early stopping: `patience` epochs
 without a better validation score. Validation: the CNN's BCE (the score), IoU at 0.5 and
 Brier; the diffusion model's denoising loss at fixed noise (the score) and the sampler's BCE /
@@ -21,7 +25,8 @@ IoU / Brier on the first
 `eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
 the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
 test metrics beside the two baselines to <results>/predictors/<predictor>_<domain>.json, and a
-figure of test slices to <results>/figures/predictor_<predictor>_<domain>.png.
+figure of test slices to <results>/figures/predictor_<predictor>_<domain>.png and the
+training curves to predictor_<predictor>_<domain>_curves.png.
 """
 
 from __future__ import annotations
@@ -55,7 +60,7 @@ def settings(cfg: DictConfig) -> dict:
     run = {}
     for key, _, _ in TRAIN_KEYS:
         value = resolved(cfg, key)
-        run[key] = tuple(value) if not isinstance(value, (str, int, float)) else value
+        run[key] = value if value is None or isinstance(value, (str, int, float)) else tuple(value)
     run["predictor"], run["domain"] = str(cfg.predictor.name), str(cfg.domain.name)
     if run["predictor"] not in KINDS:
         raise SettingError("predictor", run["predictor"], f"a trained kind: {', '.join(KINDS)}")
@@ -123,6 +128,31 @@ def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
     plt.close(fig)
 
 
+def curves_figure(path: Path, history: list, n_train: int, title: str) -> None:
+    """Training loss and validation score against training samples seen (a cut epoch counts
+    its fraction), the best epoch marked: whether training had stopped improving."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    seen = np.cumsum([h["fraction"] * n_train for h in history])
+    score = [h["val_score"] for h in history]
+    best = int(np.argmin(score))
+    fig, ax = plt.subplots(figsize=(5.5, 3.2))
+    ax.plot(seen, [h["train_loss"] for h in history], "o-", ms=3, label="training loss")
+    ax.plot(seen, score, "s-", ms=3, label="validation score")
+    ax.plot(seen[best], score[best], "k*", ms=10, label=f"best (epoch {history[best]['epoch']})")
+    ax.set_xlabel("training samples seen")
+    ax.set_yscale("log")
+    ax.legend(fontsize=7)
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def train(run: dict) -> int:
     t0 = time.perf_counter()
     root = Path(run["data"]) / run["domain"]
@@ -147,6 +177,9 @@ def train(run: dict) -> int:
     trainer = Trainer(run)
     if trainer.restore():
         print(f"resumed at epoch {trainer.progress['epoch']}", flush=True)
+    elif run["init"]:
+        trainer.warm_start(run["init"])
+        print(f"started from the parameters of {run['init']} (a fresh optimizer)", flush=True)
     deadline = time.perf_counter() + 60.0 * run["max_minutes"]  # of training, data loaded
     stop = trainer.fit(xt, yt, xv, yv, deadline)
     done = stop != "time"
@@ -165,6 +198,7 @@ def train(run: dict) -> int:
               "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
               "domain_config": domain_config, "contact_mark": contact_mark, "label": label,
+              "init": prog.get("init"),
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
     if trainer.learned.sampled:
@@ -185,6 +219,8 @@ def train(run: dict) -> int:
     figure(results / "figures" / f"predictor_{name}.png", xs, ys, est,
            f"{name}: test IoU {test['iou']:.3f}, Brier {test['brier']:.4f} "
            f"(frequency baseline IoU {base['frequency']['iou']:.3f})")
+    curves_figure(results / "figures" / f"predictor_{name}_curves.png", prog["history"], len(xt),
+                  f"{name}: stopped on {stop} after {prog['epoch']} epochs")
     print(json.dumps({k: report[k] for k in ("predictor", "domain", "stopped", "epochs", "test",
                                               "baselines", "beats_baselines",
                                               "train_samples_per_s")}), flush=True)

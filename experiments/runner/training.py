@@ -21,7 +21,7 @@ from blindjax.occupancy import metrics as metrics_lib
 from blindjax.occupancy.diffusion import sample_estimate
 from blindjax.occupancy.kinds import get_kind
 from blindjax.occupancy.unet import cnn_features
-from experiments.runner.config import TRAIN_KEYS
+from experiments.runner.config import TRAIN_KEYS, SettingError
 
 DEFAULTS = {"predictor": "cnn", "domain": "pipes", "domain_asked": None,
             **{k: tuple(d) if isinstance(d, list) else d for k, _, d in TRAIN_KEYS}}
@@ -66,6 +66,7 @@ class Trainer:
 
         self.train_step, self.eval_loss, self.cnn_predict = train_step, eval_loss, cnn_predict
         self._samplers = {}
+        self._stepped = False
         self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
         self.progress = {"epoch": 0, "best_score": float("inf"), "bad_epochs": 0,
                          "train_s": 0.0, "train_samples": 0, "history": []}
@@ -98,6 +99,24 @@ class Trainer:
         self.best = got["tree"]["best"]
         self.progress = dict(got["progress"])
         return True
+
+    def warm_start(self, path) -> None:
+        """The model's (and best) parameters from checkpoint directory `path`, the optimizer
+        fresh; SettingError naming the keys where the checkpoint's architecture differs."""
+        model, meta = ckpt.load_model(path, self.kind)
+        theirs = meta["config"]
+        ours = json.loads(json.dumps(ckpt.config_to_json(self.kind, self.config)))  # as stored
+        differ = sorted(k for k in ours if ours[k] != theirs.get(k))
+        if differ:
+            have = ", ".join(f"{k}={theirs.get(k)!r}" for k in differ)
+            want = ", ".join(f"{k}={ours[k]!r}" for k in differ)
+            raise SettingError("init", str(path), "a checkpoint of this run's architecture",
+                               message=f"config key init={str(path)!r}: the checkpoint has "
+                               f"{have}, this run {want}: give the checkpoint's values or drop init")
+        params = nnx.state(model, nnx.Param)
+        nnx.update(self.model, params)
+        self.best = params.to_pure_dict()
+        self.progress["init"] = str(path)
 
     def best_model(self):
         model = ckpt.build(self.kind, self.config)
@@ -172,30 +191,34 @@ class Trainer:
             epoch = self.progress["epoch"]
             order = np.random.default_rng((run["seed"], epoch)).permutation(len(xt))
             key = jax.random.fold_in(jax.random.key(run["seed"]), epoch)
-            losses, t_steps = [], 0.0
+            losses, t_steps, timed = [], 0.0, 0
             bar = tqdm(range(n_batches), desc=f"{self.kind}/{run['domain']} epoch {epoch}",
                        unit="batch", leave=False)
             for i in bar:
                 if i > 0 and time.perf_counter() > deadline:  # a long epoch: cut it, validate
                     break
+                t = time.perf_counter()  # a step's wall time, the batch's gather and copy in
                 idx = order[i * b:(i + 1) * b]
                 x, y = jnp.asarray(xt[idx]), jnp.asarray(yt[idx])
-                t = time.perf_counter()
                 loss = float(self.train_step(self.model, self.opt, x, y, jax.random.fold_in(key, i)))
-                if i > 0 or epoch > 0:  # the first step compiles
+                if self._stepped:  # a process's first step compiles (a resumed one's too)
                     t_steps += time.perf_counter() - t
-                    self.progress["train_samples"] += b
+                    timed += b
+                self._stepped = True
                 losses.append(loss)
                 bar.set_postfix(loss=f"{loss:.4f}")
             self.progress["train_s"] += t_steps
+            self.progress["train_samples"] += timed
             val = self.validate(xv, yv)
             better = val["score"] < self.progress["best_score"]
             if better:
                 self.progress["best_score"] = val["score"]
                 self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
             self.progress["bad_epochs"] = 0 if better else self.progress["bad_epochs"] + 1
+            # this epoch's timed steps: the rate each epoch got (alone or beside other runs)
             self.progress["history"].append({"epoch": epoch, "train_loss": float(np.mean(losses)),
                                              "fraction": len(losses) / n_batches,
+                                             "train_s": t_steps, "train_samples": timed,
                                              **{f"val_{k}": v for k, v in val.items()}})
             self.progress["epoch"] = epoch + 1
             print(json.dumps(self.progress["history"][-1]), flush=True)

@@ -86,6 +86,16 @@ def test_train_without_data_says_how_to_make_it(tmp_path):
         train.data_domain(tmp_path / "shelf", run)
 
 
+def test_train_init_defaults_to_none_and_resolves_per_kind_and_domain(tmp_path):
+    base = [f"data={tmp_path}", f"out={tmp_path}/o", f"results={tmp_path}/r"]
+    assert train.settings(compose("train", base))["init"] is None
+    # one setting for runs side by side (experiments/device/run.sh's EXTRA_TRAIN)
+    run = train.settings(compose("train", base + [
+        "init=results/checkpoints/${predictor.name}/${domain.name}", "predictor=diffusion",
+        "domain=shelf"]))
+    assert run["init"] == "results/checkpoints/diffusion/shelf"
+
+
 def test_train_refuses_another_domain_and_untrained_kinds(tmp_path):
     root = _data_with(tmp_path, None)
     base = [f"data={tmp_path}", f"out={tmp_path}/o", f"results={tmp_path}/r"]

@@ -35,7 +35,9 @@ pack() {  # everything back in $OUT (files come back only under 16 MiB each)
   # only what this call wrote: the checkout's committed results must not travel back over newer ones
   find results/bench results/contact results/predictors results/figures -type f -newer "$stamp" \
     > "$stamp.made" 2>/dev/null
-  tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache results/device \
+  # the training state (optimizer included, ~16 MB a model) stays on the machine for a resume
+  tar czf "$OUT/results.tgz" --exclude=results/device/jax_cache --exclude=results/device/train \
+    results/device \
     -T "$stamp.made" 2>/dev/null
   tar czf "$OUT/jax_cache.tgz" results/device/jax_cache 2>/dev/null
   [ "$(stat -c %s "$OUT/jax_cache.tgz")" -lt 16000000 ] \
@@ -49,5 +51,21 @@ pack() {  # everything back in $OUT (files come back only under 16 MiB each)
          [ -f "$d/model.json" ] && tar czf "$OUT/ckpt_${what}_$dom.tgz" "$d" ;;
     esac
   done
+  bundle
   ls -la "$OUT"
+}
+
+# At most 8 files come back from $OUT (16 MiB each): four checkpoints, two data sets, the
+# results, the cache and the loose JSON were more, and results.tgz stayed behind (2026-12-25).
+# So the checkpoint and data archives travel as archives-N.tar, each under 15 MiB;
+# unpack.sh opens them.
+bundle() {
+  local f size n=0 total=$((15 * 1024 * 1024)) used=$((15 * 1024 * 1024))
+  for f in "$OUT"/ckpt_*.tgz "$OUT"/data_*.tgz; do
+    [ -f "$f" ] || continue
+    size=$(stat -c %s "$f")
+    if [ $((used + size)) -gt "$total" ]; then n=$((n + 1)); used=0; fi
+    tar rf "$OUT/archives-$n.tar" -C "$OUT" "$(basename "$f")" && rm "$f"
+    used=$((used + size))
+  done
 }

@@ -42,13 +42,20 @@
 #                           N=auto: a probe (PROBE_S, 300 s) measures samples/s and N is what
 #                           fits 85 % of SECONDS (whole shards of 2048, DATA_MIN..DATA_MAX);
 #                           GEN_BATCH (256); shards already there are kept (carry data/ to resume)
+#                           DOMAIN,DOMAIN: the domains side by side (a fixed N only)
 #   cnn:DOMAIN:MINUTES, diffusion:DOMAIN:MINUTES
 #                           experiments.train for MINUTES (EXTRA_TRAIN: key=value settings),
 #                           resuming from results/device/train on a warm machine
+#   train:KINDS:DOMAINS:MINUTES
+#                           one experiments.train per kind x domain (e.g. cnn,diffusion:pipes,shelf),
+#                           all side by side, each for MINUTES (auto: what the deadline leaves
+#                           after TRAIN_RESERVE_S, 120, for loading and testing); logs in
+#                           results/device/train_logs/; each epoch's rate is in its history
 # At the end: each sweep job's compile record (compile.json) into
 # results/bench/cold_start_<device>.json, Table I of the sweep jobs (TABLE=0: not), and the
 # packing: bench and contact JSON loose in $OUT as they are written, results.tgz (what it wrote of bench,
-# device, contact and predictor results), jax_cache.tgz, ckpt_KIND_DOMAIN.tgz, data_DOMAIN.tgz.
+# device, contact and predictor results), jax_cache.tgz, and ckpt_KIND_DOMAIN.tgz and
+# data_DOMAIN.tgz bundled in archives-N.tar (at most 8 files come back from a call).
 # Back here: bash experiments/device/unpack.sh FILES_AT. A CPU dry run of the exact stages:
 # SKIP_WHEELS=1 OUT=/tmp/dry N=2 BATCH=2 bash experiments/device/run.sh 600 sweep:pipes/chs
 set -uo pipefail
@@ -183,6 +190,49 @@ EOF
   fi
 }
 
+data_side_by_side() {  # DOMAINS N SECONDS: gen_data of each domain at once
+  local dom pids=() doms=() i rc=0
+  for dom in ${1//,/ }; do
+    made+=("data:$dom"); doms+=("$dom")
+    gen_data "$dom" "$2" "$3" > "/tmp/data_side_$dom.out" 2>&1 &
+    pids+=($!)
+  done
+  for i in "${!pids[@]}"; do
+    wait "${pids[$i]}" || rc=1
+    cat "/tmp/data_side_${doms[$i]}.out"
+  done
+  return $rc
+}
+
+train_side_by_side() {  # KINDS DOMAINS MINUTES: one experiments.train per kind x domain, at once
+  local minutes=$3 k d pids=() names=() i r rc=0 t0 logs=results/device/train_logs
+  if [ "$minutes" = auto ]; then
+    minutes=$(( ($(left) - ${TRAIN_RESERVE_S:-120}) / 6 ))  # tenths of a minute
+    [ "$minutes" -ge 3 ] || { echo "skip train $1:$2: $(left) s left"; return 0; }
+    minutes=$((minutes / 10)).$((minutes % 10))
+  fi
+  mkdir -p "$logs"
+  t0=$(date +%s)
+  for k in ${1//,/ }; do
+    for d in ${2//,/ }; do
+      made+=("$k:$d"); names+=("$k-$d")
+      # shellcheck disable=SC2086
+      timeout "$(cap "$(left)")" python3 -m experiments.train predictor="$k" domain="$d" \
+        max_minutes="$minutes" out=results/checkpoints results=results test_limit=128 \
+        ${EXTRA_TRAIN:-} >> "$logs/$k-$d.log" 2>&1 &
+      pids+=($!)
+    done
+  done
+  echo "train $1:$2: ${#pids[@]} side by side, $minutes min each"
+  for i in "${!pids[@]}"; do
+    wait "${pids[$i]}"; r=$?
+    quiet "${TAIL:-6}" < "$logs/${names[$i]}.log"
+    echo "== train ${names[$i]} (${#pids[@]} side by side, $minutes min): rc $r, $(($(date +%s) - t0)) s"
+    [ "$r" = 0 ] || rc=1
+  done
+  return $rc
+}
+
 ok=1
 for st in "$@"; do
   [ "$ok" = 1 ] || { echo "skip $st: an earlier stage failed"; continue; }
@@ -225,7 +275,11 @@ for st in "$@"; do
           --batches 1,200 --diffusion-batches 1 --repeats 3 --network-autotune-level "${run#*:}" \
           --out "results/device/autotune/at${run/:/-net}" ${PRED_EXTRA:-}
       done ;;
+    data:*,*:*:*) IFS=: read -r _ dom n secs <<< "$st"
+                  data_side_by_side "$dom" "$n" "$(cap "$secs")" || ok=0 ;;
     data:*:*:*) IFS=: read -r _ dom n secs <<< "$st"; gen_data "$dom" "$n" "$(cap "$secs")" || ok=0 ;;
+    train:*:*:*) IFS=: read -r _ kinds doms minutes <<< "$st"
+                 train_side_by_side "$kinds" "$doms" "$minutes" || ok=0 ;;
     cnn:*:*|diffusion:*:*)
       IFS=: read -r kind dom minutes <<< "$st"; made+=("$kind:$dom")
       # shellcheck disable=SC2086

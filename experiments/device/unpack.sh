@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Unpack what experiments/device/run.sh sent back into the places we ship it from:
 #   bash experiments/device/unpack.sh FILES_AT
-# FILES_AT: the folder holding results.tgz and the other archives (the device call's files_at).
+# FILES_AT: the folder holding results.tgz and the other archives (the device call's files_at;
+# the checkpoint and data archives come bundled in archives-N.tar, opened first).
 # A checkpoint (ckpt_KIND_DOMAIN.tgz) replaces results/checkpoints/KIND/DOMAIN whole (orbax
 # names its files by content, so old and new ones must not mix); data_DOMAIN.tgz brings the data
 # set; results.tgz the training metrics and figures (results/predictors, results/figures),
@@ -16,6 +17,12 @@
 # results/device/sweep back in the next run to resume it.
 set -euo pipefail
 src=${1:?usage: unpack.sh FILES_AT}
+if ls "$src"/archives-*.tar >/dev/null 2>&1; then  # the checkpoints and data sets, bundled
+  open=$(mktemp -d)
+  cp "$src"/* "$open/" 2>/dev/null || true
+  for a in "$open"/archives-*.tar; do tar xf "$a" -C "$open" && rm "$a"; done
+  src=$open
+fi
 gpu_json() {  # copy the non-CPU JSON of folder $1 to folder $2 (default results/bench)
   local to=${2:-results/bench} f
   mkdir -p "$to"

@@ -48,7 +48,9 @@ def test_a_checkpoint_replaces_the_old_one_whole_and_trials_land_in_the_sweep(re
     _write(made / "results/checkpoints/cnn/shelf/model.json", '{"new": true}')
     _write(made / "results/checkpoints/cnn/shelf/params/d/fresh", "new bytes")
     _write(made / "results/predictors/cnn_shelf.json", "{}")
-    _pack(files_at / "ckpt_cnn_shelf.tgz", made, "results/checkpoints/cnn/shelf")
+    _pack(tmp_path / "ckpt_cnn_shelf.tgz", made, "results/checkpoints/cnn/shelf")
+    with tarfile.open(files_at / "archives-1.tar", "w") as tar:  # as lib.sh's bundle sends it
+        tar.add(tmp_path / "ckpt_cnn_shelf.tgz", arcname="ckpt_cnn_shelf.tgz")
     _pack(files_at / "predictors.tgz", made, "results/predictors")
     job = made / "results/device/sweep/shelf-chs-cnn"
     for name in ("trials.parquet", "store_meta.json", ".hydra/config.yaml"):
@@ -73,6 +75,35 @@ def test_a_checkpoint_replaces_the_old_one_whole_and_trials_land_in_the_sweep(re
         "pipes/chs rc=0 wall_s=1", "shelf/chs@cnn rc=0 wall_s=2"]
     assert (repo / "results/bench/world_nvidia-h100.json").is_file()
     assert not (repo / "results/bench/world_cpu-x86.json").exists()
+
+
+def test_the_archives_travel_bundled_under_the_size_limit(tmp_path):
+    """At most 8 files come back from a call: bundle() packs the checkpoint and data archives
+    into tars under 15 MiB each."""
+    out = tmp_path / "out"
+    out.mkdir()
+    names = ["ckpt_cnn_pipes.tgz", "ckpt_cnn_shelf.tgz", "data_pipes.tgz", "data_shelf.tgz"]
+    for name in names:
+        (out / name).write_bytes(os.urandom(6 << 20))
+    (out / "results.tgz").write_bytes(b"r")
+    body = "\n".join(ln for ln in _function(DEVICE / "lib.sh", "bundle"))
+    r = subprocess.run(["bash", "-c", f"{body}\nbundle"], env={**os.environ, "OUT": str(out)},
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["archives-1.tar", "archives-2.tar",
+                                                     "results.tgz"]
+    inside = []
+    for tar_path in sorted(out.glob("archives-*.tar")):
+        assert tar_path.stat().st_size < 16 << 20
+        with tarfile.open(tar_path) as tar:
+            inside += tar.getnames()
+    assert sorted(inside) == sorted(names)
+
+
+def _function(script: Path, name: str) -> list[str]:
+    lines = script.read_text().splitlines()
+    start = lines.index(f"{name}() {{")
+    return lines[start:lines.index("}", start) + 1]
 
 
 def test_an_archive_without_its_checkpoint_is_refused(repo, tmp_path):
@@ -113,6 +144,21 @@ def test_an_unknown_stage_is_named_and_fails_the_call(tmp_path):
     assert r.returncode == 1
     assert "unknown stage nonsense" in r.stdout and "skip world: an earlier stage failed" in r.stdout
     assert (tmp_path / "out/results.tgz").is_file()
+
+
+def test_a_train_stage_without_time_is_skipped_and_its_state_stays_on_the_machine(tmp_path):
+    repo = _checkout(tmp_path)
+    _write(repo / "results/device/train/cnn/pipes/1/state", "optimizer bytes")
+    _write(repo / "results/device/train_logs/cnn-pipes.log", "an earlier call's log")
+    out = tmp_path / "out"
+    # 60 s leave less than TRAIN_RESERVE_S (120) for training
+    r = _driver(repo, out, "60", "train:cnn,diffusion:pipes,shelf:auto")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "skip train cnn,diffusion:pipes,shelf" in r.stdout
+    with tarfile.open(out / "results.tgz") as tar:
+        names = tar.getnames()
+    assert "results/device/train_logs/cnn-pipes.log" in names
+    assert not any(n.startswith("results/device/train/") for n in names)
 
 
 def test_a_bare_call_names_its_usage(tmp_path):

@@ -18,9 +18,11 @@ compiles unless the persistent cache has it).
 
 from __future__ import annotations
 
-import experiments.runner.fast_compile  # noqa: F401  (before JAX starts: blindjax's imports start it)
-
-# isort: split
+# No fast-compile flag here (`experiments.runner.compiling`): the generator does not plan, and
+# XLA's autotuner pays for itself on its kernels. The same code on one H100 kind: 438-494
+# samples/s with the autotuner (2026-12-23, first call 7-20 s), 123-130 without (2026-12-25,
+# first call 35-43 s); on the CPU, where the flag does nothing, the code of both days makes the
+# same samples, today's 1.4x faster.
 import dataclasses
 import json
 import time

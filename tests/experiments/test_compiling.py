@@ -36,10 +36,15 @@ def test_the_entry_points_set_the_flag_before_anything_starts_jax():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     assert out == ["--xla_cpu_enable_fast_math=false", "--xla_gpu_autotune_level=0"]
-    for name in ("run", "choose_scenes", "contact_eval", "scene_stats", "gen_data"):
+    for name in ("run", "choose_scenes", "contact_eval", "scene_stats"):
         lines = [ln for ln in (ROOT / "experiments" / f"{name}.py").read_text().splitlines()
                  if ln.startswith(("import ", "from ")) and "__future__" not in ln]
         assert lines[0].startswith("import experiments.runner.fast_compile"), name
+    # gen_data does not plan and keeps the autotuner: without it, 4x fewer samples a second
+    code = code.replace("experiments.run", "experiments.gen_data")
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out == ["--xla_cpu_enable_fast_math=false"]
 
 
 def test_the_log_counts_compiles_per_function_and_marks():
@@ -73,3 +78,4 @@ def test_the_benchmarks_compile_fast_but_the_predictors_keep_the_autotuner(monke
         assert done.value.code == 0 and os.environ["XLA_FLAGS"] == want, name
     with pytest.raises(SystemExit, match="unknown benchmark 'nope'; one of world, plan"):
         bench.main(["nope"])
+

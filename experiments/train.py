@@ -17,12 +17,12 @@ writes an orbax checkpoint of the whole training state under <state>/<predictor>
 machine, continues there). `init=CHECKPOINT_DIR` starts a run that has no such state from a
 checkpoint's parameters instead of a fresh model (fine-tuning a shipped model on your own
 domain, or going on from one whose training state is gone), with a fresh optimizer; the
-architecture keys must match the checkpoint's. An epoch still running at `max_minutes` is cut there and validated
-(its `fraction` of the training split is in the history). Early stopping: `patience` epochs
-without a better validation score. Validation: the CNN's BCE (the score), IoU at 0.5 and
-Brier; the diffusion model's denoising loss at fixed noise (the score) and the sampler's BCE /
-IoU / Brier on the first
-`eval_scenes` validation scenes with `eval_samples` samples. At the end (or when stopped)
+architecture keys must match the checkpoint's. An epoch still running at `max_minutes` is
+cut there and validated (its `fraction` of the training split is in the history). Early
+stopping: `patience` epochs without a better validation score. Validation: the CNN's BCE (the
+score), IoU at 0.5 and Brier; the diffusion model's denoising loss at fixed noise (the score)
+and the sampler's BCE / IoU / Brier on the first `eval_scenes` validation scenes with
+`eval_samples` samples. At the end (or when stopped)
 the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
 test metrics beside the two baselines to <results>/predictors/<predictor>_<domain>.json, and a
 figure of test slices to <results>/figures/predictor_<predictor>_<domain>.png and the

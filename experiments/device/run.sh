@@ -47,8 +47,8 @@
 #                           experiments.train for MINUTES (EXTRA_TRAIN: key=value settings),
 #                           resuming from results/device/train on a warm machine
 #   train:KINDS:DOMAINS:MINUTES
-#                           one experiments.train per kind x domain (e.g. cnn,diffusion:pipes,shelf),
-#                           all side by side, each for MINUTES (auto: what the deadline leaves
+#                           one experiments.train per kind x domain (e.g.
+#                           cnn,diffusion:pipes,shelf), all side by side, each for MINUTES (auto: what the deadline leaves
 #                           after TRAIN_RESERVE_S, 120, for loading and testing); logs in
 #                           results/device/train_logs/; each epoch's rate is in its history
 # At the end: each sweep job's compile record (compile.json) into

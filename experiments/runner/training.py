@@ -112,7 +112,8 @@ class Trainer:
             want = ", ".join(f"{k}={ours[k]!r}" for k in differ)
             raise SettingError("init", str(path), "a checkpoint of this run's architecture",
                                message=f"config key init={str(path)!r}: the checkpoint has "
-                               f"{have}, this run {want}: give the checkpoint's values or drop init")
+                               f"{have}, this run {want}: give the checkpoint's values or "
+                               "drop init")
         params = nnx.state(model, nnx.Param)
         nnx.update(self.model, params)
         self.best = params.to_pure_dict()

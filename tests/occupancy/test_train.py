@@ -51,7 +51,8 @@ def test_train_cnn_resumes_and_ships_a_loadable_checkpoint(tmp_path):
     # each process's first step compiles and is left out of the rate, the resumed one's too:
     # 2 steps of 8 an epoch, 1 timed
     history = report["history"]
-    assert [h["train_samples"] for h in history] == [8, 8] and all(h["train_s"] > 0 for h in history)
+    assert [h["train_samples"] for h in history] == [8, 8]
+    assert all(h["train_s"] > 0 for h in history)
     assert report["train_samples_per_s"] == pytest.approx(16 / sum(h["train_s"] for h in history))
     assert set(report["baselines"]) == {"partial_map", "frequency"}
     for key in ("bce", "iou", "brier"):

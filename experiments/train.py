@@ -102,6 +102,15 @@ def data_domain(root: Path, run: dict) -> dict | None:
     return recorded
 
 
+def _save(fig, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+
+
 def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
     """Input / target / prediction slices (z through each sample's target mass) side by side."""
     import matplotlib
@@ -122,10 +131,7 @@ def figure(path: Path, x, y, est, title: str, n: int = 3) -> None:
             ax.set_xticks([])
             ax.set_yticks([])
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def curves_figure(path: Path, history: list, n_train: int, title: str) -> None:
@@ -147,10 +153,7 @@ def curves_figure(path: Path, history: list, n_train: int, title: str) -> None:
     ax.set_yscale("log")
     ax.legend(fontsize=7)
     ax.set_title(title, fontsize=9)
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
+    _save(fig, path)
 
 
 def train(run: dict) -> int:

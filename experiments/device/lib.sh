@@ -60,11 +60,11 @@ pack() {  # everything back in $OUT (files come back only under 16 MiB each)
 # So the checkpoint and data archives travel as archives-N.tar, each under 15 MiB;
 # unpack.sh opens them.
 bundle() {
-  local f size n=0 total=$((15 * 1024 * 1024)) used=$((15 * 1024 * 1024))
+  local f size n=1 used=0 limit=$((15 * 1024 * 1024))
   for f in "$OUT"/ckpt_*.tgz "$OUT"/data_*.tgz; do
     [ -f "$f" ] || continue
     size=$(stat -c %s "$f")
-    if [ $((used + size)) -gt "$total" ]; then n=$((n + 1)); used=0; fi
+    if [ "$used" -gt 0 ] && [ $((used + size)) -gt "$limit" ]; then n=$((n + 1)); used=0; fi
     tar rf "$OUT/archives-$n.tar" -C "$OUT" "$(basename "$f")" && rm "$f"
     used=$((used + size))
   done

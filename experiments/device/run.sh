@@ -193,7 +193,7 @@ EOF
 data_side_by_side() {  # DOMAINS N SECONDS: gen_data of each domain at once
   local dom pids=() doms=() i rc=0
   for dom in ${1//,/ }; do
-    made+=("data:$dom"); doms+=("$dom")
+    made+=("data:$dom"); doms+=("$dom")  # gen_data's own made+= stays in its subshell
     gen_data "$dom" "$2" "$3" > "/tmp/data_side_$dom.out" 2>&1 &
     pids+=($!)
   done

@@ -86,7 +86,7 @@ def test_the_archives_travel_bundled_under_the_size_limit(tmp_path):
     for name in names:
         (out / name).write_bytes(os.urandom(6 << 20))
     (out / "results.tgz").write_bytes(b"r")
-    body = "\n".join(ln for ln in _function(DEVICE / "lib.sh", "bundle"))
+    body = "\n".join(_function(DEVICE / "lib.sh", "bundle"))
     r = subprocess.run(["bash", "-c", f"{body}\nbundle"], env={**os.environ, "OUT": str(out)},
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

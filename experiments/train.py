@@ -2,7 +2,7 @@
 app over the same `domain` and `predictor` groups as `experiments.run` (conf/train.yaml):
 
     python -m experiments.train predictor=cnn domain=pipes [data=data/predictors epochs=40
-        init=results/checkpoints/cnn/pipes
+        init=results/checkpoints/cnn/pipes select=score
         batch=32 lr=1e-3 patience=4 widths=[16,32,48,64] kernels=[7,5,3] n_points=4
         entropy_weight=0.01 max_minutes=9 seed=0 state=results/device/train
         out=<run dir>/checkpoints results=<run dir> eval_samples=8 test_limit=256]
@@ -17,12 +17,15 @@ writes an orbax checkpoint of the whole training state under <state>/<predictor>
 machine, continues there). `init=CHECKPOINT_DIR` starts a run that has no such state from a
 checkpoint's parameters instead of a fresh model (fine-tuning a shipped model on your own
 domain, or going on from one whose training state is gone), with a fresh optimizer; the
-architecture keys must match the checkpoint's. An epoch still running at `max_minutes` is
+architecture keys must match the checkpoint's, and the starting parameters are validated
+first: they stay the best unless an epoch beats them. An epoch still running at `max_minutes` is
 cut there and validated (its `fraction` of the training split is in the history). Early
-stopping: `patience` epochs without a better validation score. Validation: the CNN's BCE (the
-score), IoU at 0.5 and Brier; the diffusion model's denoising loss at fixed noise (the score)
-and the sampler's BCE / IoU / Brier on the first `eval_scenes` validation scenes with
-`eval_samples` samples. At the end (or when stopped)
+stopping: `patience` epochs without a better validation score. `select=score_and_iou`: an
+epoch is better only if it also keeps the best's validation IoU at 0.5 (for a model meant to
+replace another on both metrics; BCE alone can trade IoU away on sparse targets). Validation:
+the CNN's BCE (the score), IoU at 0.5 and Brier; the diffusion model's denoising loss at fixed
+noise (the score) and the sampler's BCE / IoU / Brier on the first `eval_scenes` validation
+scenes with `eval_samples` samples. At the end (or when stopped)
 the best parameters go to <out>/<predictor>/<domain>/ (`blindjax.occupancy.checkpoint`), the
 test metrics beside the two baselines to <results>/predictors/<predictor>_<domain>.json, and a
 figure of test slices to <results>/figures/predictor_<predictor>_<domain>.png and the
@@ -52,6 +55,8 @@ from experiments.runner.app import value as resolved
 from experiments.runner.config import CONFIG_DIR, TRAIN_KEYS, SettingError, domain_config_of
 from experiments.runner.training import Trainer
 
+SELECT = ("score", "score_and_iou")  # which epochs become the best (train's docstring)
+
 
 def settings(cfg: DictConfig) -> dict:
     """Composed config -> the run's settings (plain values). `domain_asked`: the domain's full
@@ -68,6 +73,8 @@ def settings(cfg: DictConfig) -> dict:
                 "test_limit", "test_samples", "steps", "chunk"):
         if run[key] < 1:
             raise SettingError(key, run[key], ">= 1")
+    if run["select"] not in SELECT:
+        raise SettingError("select", run["select"], " or ".join(SELECT))
     if not run["lr"] > 0 or not run["max_minutes"] > 0:
         key = "lr" if not run["lr"] > 0 else "max_minutes"
         raise SettingError(key, run[key], "> 0")
@@ -201,7 +208,7 @@ def train(run: dict) -> int:
               "n_train": len(xt), "n_val": len(xv), "n_test": len(xs),
               "device": jax.devices()[0].device_kind, "jax": jax.__version__,
               "domain_config": domain_config, "contact_mark": contact_mark, "label": label,
-              "init": prog.get("init"),
+              "init": prog.get("init"), "init_val": prog.get("init_val"),
               "settings": {k: list(v) if isinstance(v, tuple) else v for k, v in run.items()},
               "history": prog["history"]}
     if trainer.learned.sampled:

@@ -46,7 +46,9 @@ pack() {  # everything back in $OUT (files come back only under 16 MiB each)
   for m in "${made[@]}"; do
     IFS=: read -r what dom <<< "$m"
     case $what in
-      data) d=data/predictors/$dom; [ -f "$d/manifest.json" ] && tar czf "$OUT/data_$dom.tgz" "$d" ;;
+      data) d=data/predictors/$dom  # DATA_BACK=0: the data set stays on the machine
+            [ "${DATA_BACK:-1}" = 1 ] && [ -f "$d/manifest.json" ] \
+              && tar czf "$OUT/data_$dom.tgz" "$d" ;;
       *) d=results/checkpoints/$what/$dom
          [ -f "$d/model.json" ] && tar czf "$OUT/ckpt_${what}_$dom.tgz" "$d" ;;
     esac

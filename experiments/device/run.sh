@@ -42,7 +42,8 @@
 #                           N=auto: a probe (PROBE_S, 300 s) measures samples/s and N is what
 #                           fits 85 % of SECONDS (whole shards of 2048, DATA_MIN..DATA_MAX);
 #                           GEN_BATCH (256); shards already there are kept (carry data/ to resume)
-#                           DOMAIN,DOMAIN: the domains side by side (a fixed N only)
+#                           DOMAIN,DOMAIN: the domains side by side (a fixed N only);
+#                           DATA_BACK=0: the data sets are not sent back (they stay on the machine)
 #   cnn:DOMAIN:MINUTES, diffusion:DOMAIN:MINUTES
 #                           experiments.train for MINUTES (EXTRA_TRAIN: key=value settings),
 #                           resuming from results/device/train on a warm machine
@@ -50,7 +51,15 @@
 #                           one experiments.train per kind x domain (e.g.
 #                           cnn,diffusion:pipes,shelf), all side by side, each for MINUTES (auto: what the deadline leaves
 #                           after TRAIN_RESERVE_S, 120, for loading and testing); logs in
-#                           results/device/train_logs/; each epoch's rate is in its history
+#                           results/device/train_logs/; each epoch's rate is in its history;
+#                           the first one on a machine keeps the checkpoints it found (the
+#                           shipped ones) in $SHIPPED, beside the training state; the trained
+#                           ones are kept in $TRAINED and put back in results/checkpoints by
+#                           every later call (which returns them)
+#   compare:KINDS:DOMAINS   experiments.compare_predictors: $SHIPPED against the trained
+#                           results/checkpoints on the same COMPARE_N (128) test scenes, into
+#                           results/device/same_split.json, and the test split to commit in
+#                           results/device/test_split/DOMAIN/
 # At the end: each sweep job's compile record (compile.json) into
 # results/bench/cold_start_<device>.json, Table I of the sweep jobs (TABLE=0: not), and the
 # packing: bench and contact JSON loose in $OUT as they are written, results.tgz (what it wrote of bench,
@@ -64,6 +73,21 @@ shift
 HERE=$(dirname "$0")
 . "$HERE/lib.sh"
 SWEEP=results/device/sweep
+SHIPPED=results/device/train/shipped_checkpoints  # kept between calls, not packed
+TRAINED=results/device/train/trained  # this machine's trained checkpoints, kept between calls
+# Each call's copy of the checkout brings the committed results/checkpoints back: put what an
+# earlier call trained over them again (and pack it), so compare and the benchmark see it.
+for d in "$TRAINED"/*/*/; do
+  [ -f "$d/model.json" ] || continue
+  k=$(basename "$(dirname "$d")"); dom=$(basename "$d")
+  rm -rf "results/checkpoints/$k/$dom" && mkdir -p "results/checkpoints/$k" \
+    && cp -r "${d%/}" "results/checkpoints/$k/$dom" && made+=("$k:$dom")
+done
+keep_trained() {  # KIND DOMAIN
+  [ -f "results/checkpoints/$1/$2/model.json" ] || return 0
+  rm -rf "${TRAINED:?}/$1/$2" && mkdir -p "$TRAINED/$1" \
+    && cp -r "results/checkpoints/$1/$2" "$TRAINED/$1/$2"
+}
 
 stage() {  # NAME CAP_S COMMAND...: one capped command, its tail and its time
   local name=$1 c t0; c=$(cap "$2"); shift 2
@@ -212,6 +236,9 @@ train_side_by_side() {  # KINDS DOMAINS MINUTES: one experiments.train per kind 
     minutes=$((minutes / 10)).$((minutes % 10))
   fi
   mkdir -p "$logs"
+  if [ ! -d "$SHIPPED" ]; then
+    mkdir -p "$(dirname "$SHIPPED")" && cp -r results/checkpoints "$SHIPPED"
+  fi
   t0=$(date +%s)
   for k in ${1//,/ }; do
     for d in ${2//,/ }; do
@@ -228,7 +255,7 @@ train_side_by_side() {  # KINDS DOMAINS MINUTES: one experiments.train per kind 
     wait "${pids[$i]}"; r=$?
     quiet "${TAIL:-6}" < "$logs/${names[$i]}.log"
     echo "== train ${names[$i]} (${#pids[@]} side by side, $minutes min): rc $r, $(($(date +%s) - t0)) s"
-    [ "$r" = 0 ] || rc=1
+    [ "$r" = 0 ] && keep_trained "${names[$i]%%-*}" "${names[$i]#*-}" || rc=1
   done
   return $rc
 }
@@ -280,12 +307,19 @@ for st in "$@"; do
     data:*:*:*) IFS=: read -r _ dom n secs <<< "$st"; gen_data "$dom" "$n" "$(cap "$secs")" || ok=0 ;;
     train:*:*:*) IFS=: read -r _ kinds doms minutes <<< "$st"
                  train_side_by_side "$kinds" "$doms" "$minutes" || ok=0 ;;
+    compare:*:*)
+      IFS=: read -r _ kinds doms <<< "$st"
+      if [ ! -d "$SHIPPED" ]; then echo "compare: no $SHIPPED (a train stage keeps it)"; ok=0
+      else TAIL=12 stage "$st" "$(left)" python3 -m experiments.compare_predictors \
+             --old "$SHIPPED" --new results/checkpoints --kinds "$kinds" --domains "$doms" \
+             --limit "${COMPARE_N:-128}" --out results/device/same_split.json \
+             --split-out results/device/test_split || ok=0; fi ;;
     cnn:*:*|diffusion:*:*)
       IFS=: read -r kind dom minutes <<< "$st"; made+=("$kind:$dom")
       # shellcheck disable=SC2086
       TAIL=20 stage "$st" "$(left)" python3 -m experiments.train predictor="$kind" domain="$dom" \
         max_minutes="$minutes" out=results/checkpoints results=results test_limit=128 \
-        ${EXTRA_TRAIN:-} || ok=0 ;;
+        ${EXTRA_TRAIN:-} && keep_trained "$kind" "$dom" || ok=0 ;;
     *) echo "unknown stage $st (see the list at the top of experiments/device/run.sh)"; ok=0 ;;
   esac
 done

@@ -237,7 +237,7 @@ TRAIN_KEYS = [("data", str, "data/predictors"), ("epochs", int, 40), ("batch", i
               ("eval_scenes", int, 32), ("eval_samples", int, 8), ("test_limit", int, 256),
               ("test_samples", int, 50), ("steps", int, 10), ("guidance", float, 2.0),
               ("chunk", int, 4), ("cond_dropout", float, 0.15), ("train_limit", int, 0),
-              ("init", Optional[str], None)]
+              ("init", Optional[str], None), ("select", str, "score")]
 """train's own keys (experiments/train.py documents them). `out` and `results` default to the
 Hydra run directory: training never overwrites the shipped checkpoints unless told to
 (`out=results/checkpoints results=results`)."""

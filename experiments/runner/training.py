@@ -68,7 +68,7 @@ class Trainer:
         self._samplers = {}
         self._stepped = False
         self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
-        self.progress = {"epoch": 0, "best_score": float("inf"), "bad_epochs": 0,
+        self.progress = {"epoch": 0, "best_score": float("inf"), "best_iou": -1.0, "bad_epochs": 0,
                          "train_s": 0.0, "train_samples": 0, "history": []}
         state_dir = Path(run["state"]).resolve() / self.kind / run["domain"]
         self.manager = ocp.CheckpointManager(
@@ -184,11 +184,16 @@ class Trainer:
         n_batches = len(xt) // b
         if n_batches < 1:
             raise SystemExit(f"the training split has {len(xt)} samples, fewer than batch={b}")
+        if self.progress.get("init") and "init_val" not in self.progress:
+            # the starting parameters are the bar: a warm start never ends worse on validation
+            val = self.validate(xv, yv)
+            self.progress.update(init_val=val, best_score=val["score"], best_iou=val["iou"])
+            print(json.dumps({"init_val": val}), flush=True)
         while self.progress["epoch"] < run["epochs"]:
             if self.progress["bad_epochs"] >= run["patience"]:
                 return "early_stop"
-            if time.perf_counter() > deadline:
-                return "time"
+            if time.perf_counter() > deadline and self.progress["history"]:
+                return "time"  # a run validates at least one epoch (cut to a step if need be)
             epoch = self.progress["epoch"]
             order = np.random.default_rng((run["seed"], epoch)).permutation(len(xt))
             key = jax.random.fold_in(jax.random.key(run["seed"]), epoch)
@@ -211,9 +216,10 @@ class Trainer:
             self.progress["train_s"] += t_steps
             self.progress["train_samples"] += timed
             val = self.validate(xv, yv)
-            better = val["score"] < self.progress["best_score"]
+            better = val["score"] < self.progress["best_score"] and (
+                run["select"] == "score" or val["iou"] >= self.progress.get("best_iou", -1.0))
             if better:
-                self.progress["best_score"] = val["score"]
+                self.progress["best_score"], self.progress["best_iou"] = val["score"], val["iou"]
                 self.best = nnx.state(self.model, nnx.Param).to_pure_dict()
             self.progress["bad_epochs"] = 0 if better else self.progress["bad_epochs"] + 1
             # this epoch's timed steps: the rate each epoch got (alone or beside other runs)

@@ -105,6 +105,8 @@ def test_train_refuses_another_domain_and_untrained_kinds(tmp_path):
         train.data_domain(root, train.settings(compose("train", base + ["domain.preset=v1"])))
     with pytest.raises(SettingError, match="a trained kind"):
         train.settings(compose("train", base + ["predictor=none"]))
+    with pytest.raises(SettingError, match="select='iou': must be score or score_and_iou"):
+        train.settings(compose("train", base + ["select=iou"]))
 
 
 def test_the_command_lines_speak_hydra_and_say_user_errors_in_one_line(tmp_path):

@@ -161,6 +161,24 @@ def test_a_train_stage_without_time_is_skipped_and_its_state_stays_on_the_machin
     assert not any(n.startswith("results/device/train/") for n in names)
 
 
+def test_a_later_call_puts_the_machines_trained_checkpoints_back_and_returns_them(tmp_path):
+    repo = _checkout(tmp_path)
+    # the call's fresh copy of the checkout has the committed checkpoint; an earlier call's
+    # training left its own beside the training state
+    _write(repo / "results/checkpoints/cnn/pipes/model.json", '{"committed": true}')
+    _write(repo / "results/device/train/trained/cnn/pipes/model.json", '{"trained": true}')
+    _write(repo / "results/device/train/trained/cnn/pipes/params/p", "trained bytes")
+    out = tmp_path / "out"
+    r = _driver(repo, out, "60", "compare:cnn:pipes")
+    # no train stage has run on this machine: nothing to compare against
+    assert r.returncode == 1 and "compare: no results/device/train/shipped_checkpoints" in r.stdout
+    assert (repo / "results/checkpoints/cnn/pipes/model.json").read_text() == '{"trained": true}'
+    with tarfile.open(out / "archives-1.tar") as bundle:
+        bundle.extract("ckpt_cnn_pipes.tgz", tmp_path)
+    with tarfile.open(tmp_path / "ckpt_cnn_pipes.tgz") as tar:
+        assert "results/checkpoints/cnn/pipes/params/p" in tar.getnames()
+
+
 def test_a_bare_call_names_its_usage(tmp_path):
     r = subprocess.run(["bash", str(DEVICE / "run.sh")], capture_output=True, text=True)
     assert r.returncode != 0 and "usage: run.sh DEADLINE_S STAGE" in r.stderr

@@ -106,3 +106,52 @@ def test_init_starts_from_a_checkpoints_parameters_and_refuses_another_architect
     with pytest.raises(SettingError, match=r"widths=\[2, 2, 2, 2\].*widths=\[4, 4, 4, 4\]"):
         train.main(common + ["widths=[4,4,4,4]", f"state={tmp_path / 's4'}",
                              f"init={tmp_path / 'first/cnn/pipes'}", f"out={tmp_path / 'x'}"])
+
+
+def _trainer(tmp_path, *extra):
+    from experiments.runner.app import compose
+    from experiments.runner.training import Trainer
+
+    _dataset(tmp_path / "data" / "pipes")
+    run = train.settings(compose("train", [
+        "predictor=cnn", "domain=pipes", f"data={tmp_path / 'data'}", "batch=8",
+        "widths=[2,2,2,2]", "kernels=[3,3,3]", "n_points=1", f"state={tmp_path / 'state'}",
+        f"out={tmp_path / 'o'}", f"results={tmp_path / 'r'}", *extra]))
+    root = tmp_path / "data" / "pipes"
+    return Trainer(run), data.load_split(root, "train"), data.load_split(root, "val")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("select, best_score", [("score", 0.4), ("score_and_iou", 0.5)])
+def test_select_keeps_an_epoch_only_where_it_is_better_on_what_is_asked(tmp_path, monkeypatch,
+                                                                      select, best_score):
+    import time
+
+    trainer, (xt, yt), (xv, yv) = _trainer(tmp_path, "epochs=2", f"select={select}")
+    scripted = iter([{"score": 0.5, "iou": 0.2}, {"score": 0.4, "iou": 0.1}])  # BCE down, IoU down
+    monkeypatch.setattr(trainer, "validate", lambda *_: next(scripted))
+    assert trainer.fit(xt, yt, xv, yv, time.perf_counter() + 600) == "epochs"
+    assert trainer.progress["best_score"] == best_score
+    assert trainer.progress["bad_epochs"] == (0 if select == "score" else 1)
+
+
+@pytest.mark.slow
+def test_a_warm_start_keeps_its_parameters_unless_an_epoch_validates_better(tmp_path):
+    import jax
+
+    _dataset(tmp_path / "data" / "pipes")
+    assert train.main(["predictor=cnn", "domain=pipes", f"data={tmp_path / 'data'}", "batch=8",
+                       "widths=[2,2,2,2]", "kernels=[3,3,3]", "n_points=1", "epochs=1",
+                       "lr=0.01", f"state={tmp_path / 's1'}", f"out={tmp_path / 'first'}",
+                       f"results={tmp_path / 'r1'}"]) == 0
+    first = _params(tmp_path / "first/cnn/pipes")
+    # a learning rate this large wrecks every epoch: the starting parameters must come out
+    assert train.main(["predictor=cnn", "domain=pipes", f"data={tmp_path / 'data'}", "batch=8",
+                       "widths=[2,2,2,2]", "kernels=[3,3,3]", "n_points=1", "epochs=2",
+                       "lr=50", f"state={tmp_path / 's2'}", f"init={tmp_path / 'first/cnn/pipes'}",
+                       f"out={tmp_path / 'second'}", f"results={tmp_path / 'r2'}"]) == 0
+    report = json.loads((tmp_path / "r2/predictors/cnn_pipes.json").read_text())
+    assert all(h["val_score"] > report["init_val"]["score"] for h in report["history"])
+    same = jax.tree.map(lambda a, b: bool(np.array_equal(a, b)), first,
+                        _params(tmp_path / "second/cnn/pipes"))
+    assert all(jax.tree.leaves(same))

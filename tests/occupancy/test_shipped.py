@@ -74,3 +74,16 @@ def test_shipped_diffusion_beats_the_frequency_on_a_few_test_scenes():
     got = metrics_lib.metrics(est, y, x)
     base = metrics_lib.baselines(x, y, frequency)["frequency"]
     assert got["bce"] < base["bce"] and got["iou"] > base["iou"], (got, base)
+
+
+@pytest.mark.parametrize("kind", ["cnn", "diffusion"])
+@pytest.mark.parametrize("domain", ["pipes", "shelf"])
+def test_no_shipped_model_warns_about_scene_settings_at_the_default_preset(kind, domain):
+    from blindjax.loop import LoopConfig
+    from blindjax.world.scenes import preset
+    from experiments.runner.job import trained_elsewhere
+
+    root = RESULTS.parents[1] / "results" / "checkpoints" / kind / domain
+    meta = json.loads((root / "model.json").read_text())
+    assert meta["metrics"]["domain_config"] is not None  # recorded, so the check means something
+    assert trained_elsewhere(meta, preset(domain, "paper"), LoopConfig()) == {}

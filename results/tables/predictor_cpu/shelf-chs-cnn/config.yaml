@@ -20,12 +20,13 @@ planner:
   name: chs
   n_samples: 4
   alpha: 10.0
-  beta: 1.0
+  beta: 3.0
   count_samples: 2
   count_near: 16
 predictor:
   name: cnn
   checkpoint: null
+  autotune_level: 4
 backend:
   name: geometric
   joint_speed: 0.3

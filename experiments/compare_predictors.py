@@ -29,10 +29,9 @@ from tqdm import tqdm
 
 from blindjax.occupancy import data as data_lib
 from blindjax.occupancy import metrics as metrics_lib
+from blindjax.occupancy.kinds import KINDS
 from blindjax.occupancy.learned import CNNConfig, DiffusionPredictorConfig
 from blindjax.stages import PREDICTORS
-
-KINDS = ("cnn", "diffusion")
 
 
 def estimates(kind: str, domain: str, checkpoint: Path, x: np.ndarray, args) -> np.ndarray:

@@ -20,7 +20,11 @@ device, the jobs, table_wall_s, lane_utilization and each job's wall time (its c
 With --alone DIR... (some of those jobs run again one at a time on the same machine) the record
 also compares them: each one's wall alone and side by side, the trials that differ (any column but
 the clock's; there must be none), and the job-by-job estimate (the jobs' count times the mean
-wall alone) over table_wall_s.
+wall alone) over table_wall_s. With --provenance instead (a table assembled from jobs run on
+several machines or days) it writes results/bench/table1_rows.json: each job's device, jax
+version, batch size, lane utilization and its last process's trials and wall seconds
+(compile.json; a job resumed across calls records only its last process), and the jobs of
+each device.
 
 Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
 is still running) over all lane-iterations of the lock-step batches (B x the iterations each
@@ -130,6 +134,26 @@ def table_record(record: dict, job_dirs: list[Path], table_wall_s: float,
                     "own (jobs side by side overlap); lane_utilization as in lane_utilization.json"}
 
 
+def provenance_record(record: dict, job_dirs: list[Path]) -> dict:
+    """Where each job of an assembled table ran (compile.json), beside its lane utilization."""
+    jobs, devices = {}, {}
+    for job_dir in job_dirs:
+        path = job_dir / "compile.json"
+        if not path.exists():
+            raise SystemExit(f"error: {job_dir} holds no compile.json (where the job ran)")
+        run, j = json.loads(path.read_text()), record["jobs"][_job_key(job_dir)]
+        jobs[_job_key(job_dir)] = {
+            "job": j["job"], "device": run.get("device"), "jax": run.get("jax"),
+            "trials": j["trials"], "batch_size": j["batch_size"],
+            "lane_utilization": j["lane_utilization"],
+            "last_process_trials": run.get("trials_run"), "last_process_wall_s": run.get("wall_s")}
+        devices.setdefault(str(run.get("device")), []).append(j["job"])
+    return {"devices": devices, "jobs": jobs, "n_jobs": len(jobs),
+            "lane_utilization": record["all_jobs"]["lane_utilization"],
+            "note": "a table assembled from jobs run apart: no one run's wall time; "
+                    "last_process_*: the job's last process (a resumed job ran in several)"}
+
+
 def _rows(job_dir: Path) -> list[dict]:
     return pq.read_table(job_dir / "trials.parquet").to_pylist()
 
@@ -237,6 +261,9 @@ def add_arguments(ap):
     ap.add_argument("--alone", nargs="+", type=Path, metavar="DIR",
                     help="with --table-wall-s: some of the jobs run again one at a time on the "
                          "same machine, to compare walls and trials")
+    ap.add_argument("--provenance", action="store_true",
+                    help="with --from-trials: where each job ran, into "
+                         "results/bench/table1_rows.json (a table assembled from several runs)")
     ap.add_argument("--domain", default="pipes")
     ap.add_argument("--planner", default="chs")
     ap.add_argument("--predictor", default="none")
@@ -257,6 +284,16 @@ def run(args) -> int:
                   f"({job['trials']} trials, batch {job['batch_size']})")
         figure = plot_active_lanes(record, path.with_suffix(".png"))
         print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}, {figure}")
+        if getattr(args, "provenance", False):
+            if args.table_wall_s is not None:
+                raise SystemExit("error: --provenance records jobs run apart; "
+                                 "--table-wall-s records one run: give one of them")
+            rows = provenance_record(record, args.from_trials)
+            path = OUT / "table1_rows.json"
+            path.write_text(json.dumps(rows, indent=1) + "\n")
+            for device, names in rows["devices"].items():
+                print(f"{device}: {len(names)} jobs")
+            print(f"{rows['n_jobs']} jobs -> {path}")
         if args.table_wall_s is not None:
             if args.table_wall_s <= 0 or args.parallel_jobs < 1:
                 raise SystemExit(f"error: --table-wall-s must be > 0 and --parallel-jobs >= 1, "

@@ -104,6 +104,25 @@ def test_a_table_of_jobs_from_two_devices_is_refused(tmp_path):
         B.table_record(B.from_trials(jobs), jobs, 2.0, 1)
 
 
+def test_an_assembled_table_names_each_jobs_device(tmp_path, monkeypatch):
+    monkeypatch.setattr(B, "OUT", tmp_path / "bench")
+    jobs = [_job(tmp_path, "pipes-chs", [3, 1], 100.0),
+            _job(tmp_path, "shelf-chs", [2, 2], 40.0, "NVIDIA H200"),
+            _job(tmp_path, "shelf-cmax", [1, 1], 30.0, "NVIDIA H200")]
+    args = argparse.Namespace(from_trials=jobs, table_wall_s=None, parallel_jobs=1,
+                              provenance=True, scenes=8)
+    assert B.run(args) == 0
+    got = json.loads((tmp_path / "bench" / "table1_rows.json").read_text())
+    assert got["devices"] == {"NVIDIA H100 80GB HBM3": ["pipes/chs+none"],
+                              "NVIDIA H200": ["shelf/chs+none", "shelf/cmax+none"]}
+    assert got["jobs"][str(jobs[1])]["last_process_wall_s"] == 40.0
+    # lanes: [3, 1] uses 4 of 6 lane-iterations, [2, 2] 4 of 4, [1, 1] 2 of 2
+    assert got["lane_utilization"] == round(10 / 12, 4) and got["n_jobs"] == 3
+    with pytest.raises(SystemExit, match="give one of them"):
+        B.run(argparse.Namespace(from_trials=jobs, table_wall_s=5.0, parallel_jobs=1,
+                                 provenance=True, scenes=8))
+
+
 def test_a_job_dir_without_trials_is_named(tmp_path):
     with pytest.raises(SystemExit, match="holds no trials.parquet"):
         B.from_trials([tmp_path])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import hashlib
 import json
 import logging
 from pathlib import Path
@@ -54,6 +55,35 @@ def shipped_path(kind: str, domain: str) -> Path:
                               f"{kind}/{domain}/, pass predictor.checkpoint=PATH, or train one "
                               f"with python -m experiments.train predictor={kind} domain={domain}")
     return path
+
+
+# orbax files that change when the same parameters are stored again: timestamps, the directory
+# written to, the device they were saved from
+_NOT_WEIGHTS = frozenset({"_CHECKPOINT_METADATA", "commit_success.txt", "_sharding"})
+_MODEL_KEYS = ("kind", "config", "domain", "shape")
+
+
+def weights_digest(path) -> str:
+    """sha256 of a checkpoint's model (model.json's kind, config, domain and shape, not its
+    metrics) and its stored parameters (params/, without orbax's timestamps, path and devices):
+    which weights a job ran with, so a resumed job refuses other weights and a table names each
+    row's model. CheckpointError naming the directory when it holds no model or parameters."""
+    path = Path(path).resolve()
+    try:
+        meta = json.loads((path / "model.json").read_text())
+        model = {k: meta.get(k) for k in _MODEL_KEYS}
+    except (OSError, ValueError, AttributeError) as err:
+        raise CheckpointError(f"predictor checkpoint {path / 'model.json'} is missing or "
+                              f"corrupt: {err}") from err
+    params = path / "params"
+    files = sorted(f for f in params.rglob("*") if f.is_file() and f.name not in _NOT_WEIGHTS)
+    if not files:
+        raise CheckpointError(f"predictor checkpoint {params} holds no parameters")
+    digest = hashlib.sha256(json.dumps(model, sort_keys=True).encode())
+    for f in files:
+        digest.update(f.relative_to(params).as_posix().encode() + b"\0")
+        digest.update(f.read_bytes())
+    return digest.hexdigest()
 
 
 def config_to_json(kind: str, config) -> dict:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
 import pyarrow as pa
 
+from blindjax.occupancy import checkpoint as ckpt
+from blindjax.occupancy.kinds import KINDS
 from experiments.report.load import select_backend
 from experiments.report.paper import DOMAINS, ROWS, label
 from experiments.runner.store import META_FILE
@@ -94,6 +97,35 @@ CMAX_SETTINGS = (
 """Settings the note lists for the jobs of CMAX rows only."""
 
 
+@functools.cache
+def _shipped_digest(kind: str, domain: str) -> str | None:
+    try:
+        return ckpt.weights_digest(ckpt.shipped_path(kind, domain))
+    except ckpt.CheckpointError:
+        return None
+
+
+def _weights(meta) -> str:
+    """The weights' digest (12 digits) and whether they are the ones shipped now."""
+    digest = _get(meta, "predictor.weights_sha256")
+    if not isinstance(digest, str):
+        return NOT_RECORDED
+    kind, domain = _get(meta, "predictor.name"), _get(meta, "domain")
+    shipped = _shipped_digest(kind, domain) if isinstance(domain, str) else None
+    if shipped == digest:
+        return f"{digest[:12]} (shipped)"
+    return f"{digest[:12]} (not the shipped {kind}/{domain}" + (
+        f", {shipped[:12]})" if shipped else ")")
+
+
+PREDICTOR_SETTINGS = (
+    ("β (c_W weight)", _at("planner.config.beta", "loop.cost.beta")),
+)
+"""Settings the note lists for the jobs of rows with a predictor."""
+LEARNED_SETTINGS = (("weights", _weights),)
+"""... and of rows with a learned one (`occupancy.kinds`)."""
+
+
 def read_meta(job: Path) -> dict | None:
     """The job's store_meta.json (None if it has none)."""
     path = Path(job) / META_FILE
@@ -108,29 +140,46 @@ def read_meta(job: Path) -> dict | None:
     return meta
 
 
-def job_settings(meta: dict | None, planner: str) -> dict[str, str]:
+def job_settings(meta: dict | None, planner: str, predictor: str = "none") -> dict[str, str]:
     """{title: text} of one job's settings; NOT_RECORDED where `meta` lacks them."""
-    specs = SETTINGS + (CMAX_SETTINGS if planner == "cmax" else ())
+    specs = (SETTINGS + (CMAX_SETTINGS if planner == "cmax" else ())
+             + (PREDICTOR_SETTINGS if predictor != "none" else ())
+             + (LEARNED_SETTINGS if predictor in KINDS else ()))
     return {title: render(meta or {}) for title, render in specs}
+
+
+GROUPS = (("All rows", SETTINGS), ("All CMAX rows", CMAX_SETTINGS),
+          ("All rows with a predictor", PREDICTOR_SETTINGS),
+          ("All rows with a learned predictor", LEARNED_SETTINGS))
+"""(label of the settings every job holding them shares, their settings)."""
 
 
 def settings_note(table: pa.Table,
                   backend: str | None = None) -> list[tuple[str, list[tuple[str, str]]]]:
-    """[(label, [(title, text), ...]), ...]: first ("All rows", the settings every job shares),
-    then per row (planner, predictor, domain) the settings its jobs do not share with all
-    (values of several jobs of one row joined by ' / '). `table` is `load_trials`'s (its
-    `source` column names the job directories); `backend` selects trials as in `summarize`.
+    """[(label, [(title, text), ...]), ...]: first the settings every job shares ("All rows"),
+    those every CMAX job, every job with a predictor or with a learned one shares, under a
+    group's label ("All rows" too where every row holds them), then per row (planner,
+    predictor, domain) the settings its jobs do not share with all (values of several jobs of
+    one row joined by ' / '). `table` is `load_trials`'s (its `source` column names the job
+    directories); `backend` selects trials as in `summarize`.
     """
     table = select_backend(table, backend)
     columns = ("source", "planner", "predictor", "domain")
     jobs = sorted(set(zip(*(table.column(c).to_pylist() for c in columns))))
     per_row: dict[tuple[str, str, str], list[dict[str, str]]] = {}
     for source, *row in jobs:
-        per_row.setdefault(tuple(row), []).append(job_settings(read_meta(source), row[0]))
-    titles = [t for t, _ in SETTINGS + CMAX_SETTINGS]
+        per_row.setdefault(tuple(row), []).append(
+            job_settings(read_meta(source), row[0], row[1]))
+    titles = [t for _, specs in GROUPS for t, _ in specs]
     values = {t: {s[t] for js in per_row.values() for s in js if t in s} for t in titles}
-    shared = [(t, next(iter(values[t]))) for t in titles if len(values[t]) == 1]
-    note = [("All rows", shared)] if shared else []
+    holds_all = {t: all(t in s for js in per_row.values() for s in js) for t in titles}
+    shared: dict[str, list[tuple[str, str]]] = {}
+    for group, specs in GROUPS:
+        for t, _ in specs:
+            if len(values[t]) == 1:
+                where = "All rows" if holds_all[t] else group
+                shared.setdefault(where, []).append((t, next(iter(values[t]))))
+    note = [(group, shared[group]) for group, _ in GROUPS if group in shared]
     order = {(*r, d): i for i, (r, d) in enumerate((r, d) for r in ROWS for d in DOMAINS)}
     for row in sorted(per_row, key=lambda r: (order.get(r, len(order)), r)):
         differing = [(t, " / ".join(sorted({s[t] for s in per_row[row] if t in s})))

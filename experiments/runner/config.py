@@ -44,6 +44,8 @@ from blindjax import resources
 from blindjax.errors import ConfigError
 from blindjax.hardware.scene import parse_yaml
 from blindjax.loop import LoopConfig
+from blindjax.occupancy import checkpoint as ckpt
+from blindjax.occupancy.kinds import KINDS
 from blindjax.planning.search import SETTINGS_FIELDS, SearchSettings
 from blindjax.stages import BACKENDS, LOCALIZERS, PLANNERS, PREDICTORS
 from blindjax.training_data import DataConfig
@@ -456,11 +458,16 @@ def resume_key(spec: RunSpec) -> dict[str, Any]:
 
     Leaves out what may change when a job is resumed or extended: output_dir, n_scenes (more
     scenes can be added later), batch_size and devices (batching and placement do not change a
-    trial's outcome).
+    trial's outcome). Adds a learned predictor's `weights_sha256` (`checkpoint.weights_digest`
+    of the checkpoint it loads), since the shipped one can change under the same settings.
     """
     key = dataclasses.asdict(spec)
     for name in ("output_dir", "n_scenes", "batch_size", "devices"):
         del key[name]
+    if spec.predictor.name in KINDS:  # the weights too: a shipped checkpoint can be replaced
+        path = getattr(spec.predictor.config, "checkpoint", None) or ckpt.shipped_path(
+            spec.predictor.name, spec.domain)
+        key["predictor"]["weights_sha256"] = ckpt.weights_digest(path)
     return key
 
 

@@ -280,6 +280,31 @@ def test_resume_key_ignores_what_may_change_on_resume():
     assert key["backend"] == {"name": "geometric", "config": dataclasses.asdict(GeometricConfig())}
 
 
+def test_a_job_resumed_with_other_weights_is_refused(tmp_path):
+    from blindjax.occupancy import checkpoint as ckpt
+    from blindjax.occupancy.unet import UNetConfig
+    from experiments.runner.store import TrialStore
+
+    tiny = UNetConfig(widths=(2, 2, 2, 2), kernels=(3, 3, 3), n_points=1)
+    weights = tmp_path / "cnn"
+
+    def train(seed):  # what `experiments.train` leaves: a checkpoint under the same path
+        ckpt.save_model(weights, "cnn", tiny, ckpt.build("cnn", tiny, seed=seed),
+                        domain="pipes", shape=(24, 40, 32))
+
+    train(0)
+    spec = C.to_spec(compose_conf(["domain=pipes", "predictor=cnn",
+                                   f"predictor.checkpoint={weights}"]), output_dir="a")
+    key = C.resume_key(spec)
+    assert key["predictor"]["weights_sha256"] == ckpt.weights_digest(weights)
+    TrialStore(tmp_path / "job", meta=key)
+    train(1)
+    with pytest.raises(ValueError, match=r"other settings \(predictor.weights_sha256: '"):
+        TrialStore(tmp_path / "job", meta=C.resume_key(spec))
+    none = C.to_spec(compose_conf(["domain=pipes"]), output_dir="a")
+    assert "weights_sha256" not in C.resume_key(none)["predictor"]
+
+
 LOGGING_CHECK = """
 import logging, logging.config
 from hydra import compose, initialize_config_dir

@@ -3,6 +3,7 @@ guarantee, and clear errors for missing, corrupt or mismatched checkpoints."""
 
 import dataclasses
 import json
+import shutil
 
 import jax
 import jax.numpy as jnp
@@ -79,6 +80,29 @@ def test_diffusion_predictor_is_keyed_and_keeps_known_voxels(tmp_path):
     wide = PREDICTORS.make("diffusion", "shelf", config=dataclasses.replace(cfg, chunk=2))
     assert wide.chunk == 2
     np.testing.assert_allclose(np.asarray(wide(x, keys)), a, atol=1e-5)
+
+
+def test_weights_digest_follows_the_parameters_not_their_timestamps(tmp_path, cnn_dir):
+    path, _ = cnn_dir
+    digest = ckpt.weights_digest(path)
+    copy = tmp_path / "copy"
+    shutil.copytree(path, copy)
+    # orbax's timestamps and the training metrics change when the same weights are re-stored
+    # or re-scored: the digest must not
+    (copy / "params" / "_CHECKPOINT_METADATA").write_text('{"init_timestamp_nsecs": 1}')
+    meta = json.loads((copy / "model.json").read_text())
+    (copy / "model.json").write_text(json.dumps(meta | {"metrics": {"test": {"bce": 0.1}}}))
+    assert ckpt.weights_digest(copy) == digest and len(digest) == 64
+    other = tmp_path / "other"
+    ckpt.save_model(other, "cnn", CNN, ckpt.build("cnn", CNN, seed=4), domain="pipes",
+                    shape=SHAPE)
+    assert ckpt.weights_digest(other) != digest
+    shutil.rmtree(copy / "params")
+    (copy / "params").mkdir()
+    with pytest.raises(ckpt.CheckpointError, match=r"copy/params holds no parameters"):
+        ckpt.weights_digest(copy)
+    with pytest.raises(ckpt.CheckpointError, match=r"model.json is missing"):
+        ckpt.weights_digest(tmp_path / "nowhere")
 
 
 def test_missing_checkpoint_names_the_file(tmp_path):

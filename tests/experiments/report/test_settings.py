@@ -4,8 +4,9 @@ import copy
 import json
 
 import pytest
-from synthetic_trials import rows_of
+from synthetic_trials import TRIALS, rows_of
 
+from blindjax.occupancy import checkpoint as ckpt
 from experiments import tables
 from experiments.report import load_trials, settings_note
 from experiments.runner.store import TrialStore
@@ -55,8 +56,11 @@ def test_settings_note_shared_once_then_what_differs(tmp_path, capsys):
         ("All rows", [("pop_batch", "64"), ("capacity", "65536"), ("compact_to", "8"),
                       ("contact mark", "estimate (radius 0 m)"), ("first_link", "true"),
                       ("backend", "geometric (timing physical)"),
-                      ("contact", "oracle (noise 0.03 m)"), ("CMAX delta", "0.3"),
-                      ("CMAX metric", "euclidean"), ("CMAX cost", "inverse")]),
+                      ("contact", "oracle (noise 0.03 m)")]),
+        ("All CMAX rows", [("CMAX delta", "0.3"), ("CMAX metric", "euclidean"),
+                           ("CMAX cost", "inverse")]),
+        ("All rows with a predictor", [("β (c_W weight)", "1")]),
+        ("All rows with a learned predictor", [("weights", "not recorded")]),
         ("CHS, Pipes", [("plan budget", "wall clock 5 s")]),
         ("CMAX + CNN, Shelf", [("plan budget", "2e5 expansions per plan call (deterministic)")]),
     ]
@@ -68,14 +72,17 @@ def test_settings_note_shared_once_then_what_differs(tmp_path, capsys):
         "\n*Settings:*\n\n"
         "- **All rows:** pop_batch: 64; capacity: 65536; compact_to: 8; contact mark: estimate "
         "(radius 0 m); first_link: true; backend: geometric (timing physical); contact: oracle "
-        "(noise 0.03 m); CMAX delta: 0.3; CMAX metric: euclidean; CMAX cost: inverse\n"
+        "(noise 0.03 m)\n"
+        "- **All CMAX rows:** CMAX delta: 0.3; CMAX metric: euclidean; CMAX cost: inverse\n"
+        "- **All rows with a predictor:** β (c_W weight): 1\n"
+        "- **All rows with a learned predictor:** weights: not recorded\n"
         "- **CHS, Pipes:** plan budget: wall clock 5 s\n"
         "- **CMAX + CNN, Shelf:** plan budget: 2e5 expansions per plan call (deterministic)\n")
     assert md in capsys.readouterr().out
     tex = out.with_suffix(".tex").read_text(encoding="utf-8")
     assert (r"\par{\footnotesize Settings. \textit{All rows:} pop\_batch: 64; capacity: 65536; "
             r"compact\_to: 8; ") in tex
-    assert (r"CMAX cost: inverse \newline \textit{CHS, Pipes:} plan budget: wall clock 5 s "
+    assert (r"weights: not recorded \newline \textit{CHS, Pipes:} plan budget: wall clock 5 s "
             r"\newline \textit{CMAX + CNN, Shelf:} plan budget: 2e5 expansions per plan call "
             r"(deterministic)}" + "\n" + r"\end{table*}") in tex
 
@@ -88,8 +95,11 @@ def test_settings_note_old_and_missing_meta(tmp_path):
     job_with_meta(tmp_path / "old", ("cmax", "cnn", "shelf"), OLD_META)
     assert settings_note(load_trials([tmp_path])) == [
         ("All rows", [("plan budget", "wall clock 5 s"), ("pop_batch", "256"),
-                      ("capacity", "524288"), ("CMAX delta", "3"),
-                      ("CMAX metric", "not recorded"), ("CMAX cost", "not recorded")]),
+                      ("capacity", "524288")]),
+        ("All CMAX rows", [("CMAX delta", "3"), ("CMAX metric", "not recorded"),
+                           ("CMAX cost", "not recorded")]),
+        ("All rows with a predictor", [("β (c_W weight)", "not recorded")]),
+        ("All rows with a learned predictor", [("weights", "not recorded")]),
         ("CHS, Pipes", [("compact_to", "8"), ("contact mark", "estimate (radius 0 m)"),
                         ("first_link", "true"), ("backend", "geometric (timing physical)"),
                         ("contact", "oracle (noise 0.03 m)")]),
@@ -114,6 +124,28 @@ def test_settings_note_joins_the_jobs_of_one_row(tmp_path):
     note = dict(settings_note(load_trials([tmp_path])))
     assert note["CHS, Pipes"] == [("pop_batch", "128 / 64")]
     assert note["Ŵ (no pred), Pipes"] == [("pop_batch", "64")]
+
+
+def test_settings_note_names_each_rows_weights_against_the_shipped_ones(tmp_path):
+    shipped = ckpt.weights_digest(ckpt.shipped_path("cnn", "pipes"))
+    for name, row, beta, digest in [("a", ("chs", "cnn", "pipes"), 3.0, shipped),
+                                    ("b", ("cmax", "cnn", "pipes"), 1.0, "0123456789abcdef"),
+                                    ("c", ("chs", "none", "pipes"), 1.0, None)]:
+        meta = copy.deepcopy(NEW_META)
+        meta["planner"] = {"name": row[0], "config": {"beta": beta}}
+        meta["predictor"] = {"name": row[1], "config": {"checkpoint": None}}
+        if digest:
+            meta["predictor"]["weights_sha256"] = digest
+        TrialStore(tmp_path / name).append(rows_of(row, trials={row: TRIALS[("chs", "none",
+                                                                             "pipes")]}))
+        (tmp_path / name / "store_meta.json").write_text(json.dumps(meta), encoding="utf-8")
+    note = dict(settings_note(load_trials([tmp_path])))
+    assert note["CHS + CNN, Pipes"] == [("β (c_W weight)", "3"),
+                                        ("weights", f"{shipped[:12]} (shipped)")]
+    assert note["CMAX + CNN, Pipes"] == [
+        ("β (c_W weight)", "1"),
+        ("weights", f"0123456789ab (not the shipped cnn/pipes, {shipped[:12]})")]
+    assert "CHS, Pipes" not in note  # no predictor: neither β nor weights
 
 
 def test_settings_note_refuses_a_broken_meta(tmp_path):

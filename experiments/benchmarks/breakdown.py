@@ -21,10 +21,10 @@ With --alone DIR... (some of those jobs run again one at a time on the same mach
 also compares them: each one's wall alone and side by side, the trials that differ (any column but
 the clock's; there must be none), and the job-by-job estimate (the jobs' count times the mean
 wall alone) over table_wall_s. With --provenance instead (a table assembled from jobs run on
-several machines or days) it writes results/bench/table1_rows.json: each job's device, jax
-version, batch size, lane utilization and its last process's trials and wall seconds
-(compile.json; a job resumed across calls records only its last process), and the jobs of
-each device.
+several machines or days) it writes results/bench/table1_rows.json alone: each job's device,
+jax version, predictor weights (their digest), batch size, lane utilization and its last
+process's trials and wall seconds (compile.json; a job resumed across calls records only its
+last process), the jobs of each device and the lane utilization of them all.
 
 Both report the figure of merit `lane_utilization`: useful lane-iterations (a lane whose trial
 is still running) over all lane-iterations of the lock-step batches (B x the iterations each
@@ -47,7 +47,7 @@ from omegaconf import OmegaConf
 from experiments.runner.bench_io import OUT, device_name, slug, write_bench
 from experiments.runner.config import CONFIG_DIR, to_spec
 from experiments.runner.job import Job
-from experiments.runner.store import differing_trials
+from experiments.runner.store import META_FILE, differing_trials
 
 STAGES = ("pred_s", "levels_s", "plan_s", "exec_s", "localize_s", "update_s")
 
@@ -142,8 +142,11 @@ def provenance_record(record: dict, job_dirs: list[Path]) -> dict:
         if not path.exists():
             raise SystemExit(f"error: {job_dir} holds no compile.json (where the job ran)")
         run, j = json.loads(path.read_text()), record["jobs"][_job_key(job_dir)]
+        meta = job_dir / META_FILE
+        predictor = json.loads(meta.read_text()).get("predictor", {}) if meta.exists() else {}
         jobs[_job_key(job_dir)] = {
             "job": j["job"], "device": run.get("device"), "jax": run.get("jax"),
+            "weights_sha256": predictor.get("weights_sha256"),
             "trials": j["trials"], "batch_size": j["batch_size"],
             "lane_utilization": j["lane_utilization"],
             "last_process_trials": run.get("trials_run"), "last_process_wall_s": run.get("wall_s")}
@@ -277,13 +280,6 @@ def run(args) -> int:
     if args.from_trials:
         record = from_trials(args.from_trials)
         OUT.mkdir(parents=True, exist_ok=True)
-        path = OUT / "lane_utilization.json"
-        path.write_text(json.dumps(record, indent=1) + "\n")
-        for key, job in record["jobs"].items():
-            print(f"{key}: lane utilization {job['lane_utilization']} "
-                  f"({job['trials']} trials, batch {job['batch_size']})")
-        figure = plot_active_lanes(record, path.with_suffix(".png"))
-        print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}, {figure}")
         if getattr(args, "provenance", False):
             if args.table_wall_s is not None:
                 raise SystemExit("error: --provenance records jobs run apart; "
@@ -293,7 +289,15 @@ def run(args) -> int:
             path.write_text(json.dumps(rows, indent=1) + "\n")
             for device, names in rows["devices"].items():
                 print(f"{device}: {len(names)} jobs")
-            print(f"{rows['n_jobs']} jobs -> {path}")
+            print(f"{rows['n_jobs']} jobs, lane utilization {rows['lane_utilization']} -> {path}")
+            return 0
+        path = OUT / "lane_utilization.json"
+        path.write_text(json.dumps(record, indent=1) + "\n")
+        for key, job in record["jobs"].items():
+            print(f"{key}: lane utilization {job['lane_utilization']} "
+                  f"({job['trials']} trials, batch {job['batch_size']})")
+        figure = plot_active_lanes(record, path.with_suffix(".png"))
+        print(f"all jobs: {record['all_jobs']['lane_utilization']} -> {path}, {figure}")
         if args.table_wall_s is not None:
             if args.table_wall_s <= 0 or args.parallel_jobs < 1:
                 raise SystemExit(f"error: --table-wall-s must be > 0 and --parallel-jobs >= 1, "

@@ -116,6 +116,7 @@ def test_an_assembled_table_names_each_jobs_device(tmp_path, monkeypatch):
     assert got["devices"] == {"NVIDIA H100 80GB HBM3": ["pipes/chs+none"],
                               "NVIDIA H200": ["shelf/chs+none", "shelf/cmax+none"]}
     assert got["jobs"][str(jobs[1])]["last_process_wall_s"] == 40.0
+    assert got["jobs"][str(jobs[1])]["weights_sha256"] is None  # no store_meta.json, no predictor
     # lanes: [3, 1] uses 4 of 6 lane-iterations, [2, 2] 4 of 4, [1, 1] 2 of 2
     assert got["lane_utilization"] == round(10 / 12, 4) and got["n_jobs"] == 3
     with pytest.raises(SystemExit, match="give one of them"):

@@ -42,7 +42,7 @@ FENCE = re.compile(r"^(```|~~~)\s*([\w+-]*)[^\n]*\n(.*?)^\1\s*$", re.M | re.S)
 HYDRA_APPS = {"experiments.run", "experiments.gen_data", "experiments.train",
               "experiments.scene_stats", "experiments.contact_eval"}
 ARGPARSE_TOOLS = {"experiments.tables", "experiments.bench", "experiments.calibrate",
-                  "experiments.choose_scenes", "experiments.compare_predictors",
+                  "experiments.choose_scenes", "experiments.compare_predictors", "experiments.stale_jobs",
                   "blindjax.hardware.emulator"}
 DEVICE_SCRIPTS = {"experiments/device/run.sh", "experiments/device/unpack.sh"}
 

@@ -14,6 +14,11 @@
 #                           (default 200) into results/device/sweep/DOMAIN-PLANNER[-TAG];
 #                           a failed job stops the stages after it; a job directory carried back
 #                           in resumes (finished trials are skipped)
+#   stale:DIR               the jobs of DIR (e.g. results/tables/table1_sweep) that
+#                           `experiment=table1` would now run differently
+#                           (experiments.stale_jobs), as sweep: jobs of N scenes: the others side
+#                           by side at BATCH, then the diffusion ones one at a time at DIFF_BATCH
+#                           (50)
 #   table1:JOBS             all of `experiment=table1` (T_DOMAINS pipes,shelf x T_PLANNERS
 #                           chs,cmax,wunknown x PREDICTORS none) at N scenes, BATCH, JOBS of them
 #                           side by side (hydra/launcher=joblib) into
@@ -119,6 +124,28 @@ sweep() {  # DOMAIN/PLANNER[@TAG:KEY=V,...] N
     [ "$knobs" = "${knobs#*:}" ] || IFS=',' read -r -a extra <<< "${knobs#*:}"
   fi
   job "$spec" "$SWEEP/$d-$p$tag" "$2" experiment=table1 domain="$d" planner="$p" "${extra[@]}"
+}
+
+stale() {  # DIR: the jobs of DIR that experiment=table1 would now run differently, run again
+  # (experiments.stale_jobs): the others side by side at BATCH, then the diffusion jobs one at
+  # a time at DIFF_BATCH (50; their compute-bound sampler starves planners beside it)
+  local out rc=0 spec pids=() diff=() p
+  out=$(python3 -m experiments.stale_jobs "$1"/*/ --specs) || rc=$?
+  if [ "$rc" -ne 0 ] && { [ "$rc" -ne 1 ] || [ -z "$out" ]; }; then
+    echo "stale:$1: experiments.stale_jobs failed (exit $rc)"; return 1
+  fi
+  [ -n "$out" ] || { echo "stale:$1: every job is current"; return 0; }
+  echo "stale:$1: $(echo "$out" | tr '\n' ' ')"
+  while read -r spec; do
+    case $spec in
+      *predictor=diffusion*) diff+=("$spec,batch_size=${DIFF_BATCH:-50}") ;;
+      *) sweep "$spec" "${N:-200}" & pids+=("$!") ;;
+    esac
+  done <<< "$out"
+  rc=0
+  for p in "${pids[@]}"; do wait "$p" || rc=1; done
+  for spec in "${diff[@]}"; do sweep "$spec" "${N:-200}" || rc=1; done
+  return "$rc"
 }
 
 calibrate() {
@@ -279,6 +306,7 @@ for st in "$@"; do
     trained-predictors) TAIL=25 stage trained-predictors "${BENCH_S:-300}" \
                           python3 -m experiments.bench predictors --domain pipes --repeats 3 ;;
     sweep:*) sweep "${st#sweep:}" "${N:-200}" || ok=0 ;;
+    stale:*) stale "${st#stale:}" || ok=0 ;;
     table1:*) table1 "${st#table1:}" || ok=0 ;;
     mjx:*/*/*)
       IFS=/ read -r d p k <<< "${st#mjx:}"

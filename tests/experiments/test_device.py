@@ -207,6 +207,39 @@ def test_a_sweep_stage_dry_runs_on_the_cpu_and_unpacks(tmp_path):
     assert not list((target / "results/bench").glob("*cpu-*"))  # a dry run's JSON stays out
 
 
+def _stale_job(repo: Path, name: str, **loop) -> Path:
+    """A finished job's settings as experiment=table1 gives them now, with `loop` changed."""
+    import json
+
+    from experiments.stale_jobs import current_key
+
+    domain, planner = name.split("-")
+    meta = current_key(domain, planner, "none", "table1")
+    meta["loop"].update(loop)
+    _write(repo / "done" / name / "store_meta.json", json.dumps(meta))
+    return repo / "done" / name
+
+
+def test_a_stale_stage_with_every_job_current_runs_nothing(tmp_path):
+    repo = _checkout(tmp_path)
+    _stale_job(repo, "pipes-chs")
+    r = _driver(repo, tmp_path / "out", "60", "stale:done")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "stale:done: every job is current" in r.stdout
+
+
+@pytest.mark.slow
+def test_a_stale_stage_runs_the_stale_jobs_again(tmp_path):
+    repo = _checkout(tmp_path)
+    _stale_job(repo, "pipes-chs", max_iters=3)  # ran with other settings: to run again
+    _stale_job(repo, "pipes-cmax")
+    r = _driver(repo, tmp_path / "out", "600", "stale:done", N="1", BATCH="1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "stale:done: pipes/chs " in r.stdout and "pipes/cmax" not in r.stdout
+    assert (repo / "results/device/sweep/pipes-chs/trials.parquet").is_file()
+    assert not (repo / "results/device/sweep/pipes-cmax").exists()
+
+
 def test_a_job_past_the_deadline_is_skipped_not_recorded(tmp_path):
     repo = _checkout(tmp_path)
     r = _driver(repo, tmp_path / "out", "1", "sweep:pipes/chs")

@@ -6,8 +6,8 @@ included (`checkpoint.weights_digest` of the one shipped now).
     python -m experiments.stale_jobs DIR... [--experiment table1] [--specs]
 
 Prints one line per job, `current` or `stale` with every setting that changed (recorded ->
-now; settings the job does not use, such as β for CHS or CMAX without a predictor, are left
-out), and exits 1 if any job is stale or holds no settings. `--specs` prints only the stale
+now; settings the job does not use, `config.unused_settings` such as β for CHS or CMAX
+without a predictor, are left out), and exits 1 if any job is stale or holds no settings. `--specs` prints only the stale
 jobs as the device driver's sweep specs (`DOMAIN/PLANNER[@PREDICTOR:predictor=PREDICTOR]`),
 to run them again. A job run on purpose with other settings (a β sweep, a bound) is stale by
 this measure: the tool compares with the preset, not with the job's own command line.
@@ -23,7 +23,7 @@ from pathlib import Path
 from hydra import compose, initialize_config_dir
 
 from experiments.report.settings import read_meta
-from experiments.runner.config import CONFIG_DIR, resume_key, to_spec
+from experiments.runner.config import CONFIG_DIR, resume_key, to_spec, unused_settings
 
 
 def differences(before, after, prefix: str = "") -> list[str]:
@@ -46,12 +46,6 @@ def current_key(domain: str, planner: str, predictor: str, experiment: str) -> d
     return json.loads(json.dumps(resume_key(to_spec(cfg, output_dir=".")), sort_keys=True))
 
 
-def unused(planner: str, predictor: str) -> set[str]:
-    """Settings a job records but does not use: c_W's weight where CHS or CMAX plan without a
-    predictor (their `occupancy(with_predictor=False)` is None: the map is not read)."""
-    return {"planner.config.beta"} if predictor == "none" and planner in ("chs", "cmax") else set()
-
-
 def check(job: Path, experiment: str) -> list[str] | None:
     """The settings that changed since `job` ran and that it uses ([] when none); None when it
     records none."""
@@ -62,7 +56,7 @@ def check(job: Path, experiment: str) -> list[str] | None:
              meta.get("predictor", {}).get("name"))
     if not all(isinstance(n, str) for n in names):
         return [f"store_meta.json of an older layout (domain {names[0]!r}): run the job again"]
-    skip = unused(names[1], names[2])
+    skip = unused_settings(names[1], names[2])
     return [d for d in differences(meta, current_key(*names, experiment))
             if d.partition(":")[0] not in skip]
 

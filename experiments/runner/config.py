@@ -471,6 +471,15 @@ def resume_key(spec: RunSpec) -> dict[str, Any]:
     return key
 
 
+def unused_settings(planner: str, predictor: str) -> frozenset[str]:
+    """Paths of `resume_key` that a job records but its trials do not depend on: c_W's weight
+    where CHS or CMAX plan without a predictor (their `occupancy(with_predictor=False)` is
+    None: the map is not read). A resumed job and `experiments.stale_jobs` leave them out."""
+    if predictor == "none" and planner in ("chs", "cmax"):
+        return frozenset({"planner.config.beta"})
+    return frozenset()
+
+
 def _config_dirs(argv: list[str]) -> list[pathlib.Path]:
     """conf/ and the directories a command line adds to Hydra's search path (`--config-dir`,
     `-cd`, `hydra.searchpath=[file://DIR,...]` or plain paths; `pkg://` entries are skipped)."""

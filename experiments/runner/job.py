@@ -29,7 +29,7 @@ from blindjax.planning import search
 from blindjax.training_data import PAPER_LABEL, contact_mark_of
 from blindjax.world import scenes as scene_lib
 from experiments.runner.compiling import CompileLog, autotune_level
-from experiments.runner.config import RunSpec, resume_key
+from experiments.runner.config import RunSpec, resume_key, unused_settings
 from experiments.runner.scene_choice import SceneChoices
 from experiments.runner.store import TrialStore
 
@@ -249,7 +249,8 @@ def run_job(spec: RunSpec, progress: bool = True):
     ended on a fault or interrupt is stored, then its exception raised. The job directory's
     compile.json says where this run's compile time went (`experiments.runner.compiling.CompileLog`)
     and how long it waited for its first plan (`first_plan_s`)."""
-    store = TrialStore(spec.output_dir, meta=resume_key(spec))
+    store = TrialStore(spec.output_dir, meta=resume_key(spec),
+                       unused=unused_settings(spec.planner.name, spec.predictor.name))
     done = store.done_indices()
     todo = [i for i in range(spec.n_scenes) if i not in done]
     if todo:

@@ -215,6 +215,19 @@ def _dedupe(table: pa.Table) -> pa.Table:
     return table.take(pa.array(first))
 
 
+def _without(tree: dict, paths: tuple[str, ...]) -> dict:
+    """A copy of the JSON tree without the leaves at the dotted `paths` (where it has them)."""
+    tree = json.loads(json.dumps(tree))
+    for path in paths:
+        *parents, leaf = path.split(".")
+        node = tree
+        for key in parents:
+            node = node.get(key) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(leaf, None)
+    return tree
+
+
 def _first_difference(before: Any, after: Any, key: str = "") -> str:
     if isinstance(before, dict) and isinstance(after, dict):
         for k in sorted(set(before) | set(after)):
@@ -229,22 +242,25 @@ def _first_difference(before: Any, after: Any, key: str = "") -> str:
 class TrialStore:
     """Append-only, resumable trial table of one job in directory `root`."""
 
-    def __init__(self, root: str | os.PathLike, meta: Mapping[str, Any] | None = None):
+    def __init__(self, root: str | os.PathLike, meta: Mapping[str, Any] | None = None,
+                 unused: Iterable[str] = ()):
+        """unused: dotted paths of `meta` the trials do not depend on (e.g. a weight of a map
+        the planner does not read), left out when a resumed job's settings are compared."""
         self.root = Path(root)
         self.parts_dir = self.root / PARTS_DIR
         self.trials_path = self.root / TRIALS_FILE
         self._remove_stray_tmp()
         if meta is not None:
-            self._check_meta(meta)
+            self._check_meta(meta, tuple(unused))
 
-    def _check_meta(self, meta: Mapping[str, Any]) -> None:
+    def _check_meta(self, meta: Mapping[str, Any], unused: tuple[str, ...] = ()) -> None:
         """Record `meta` on first use; afterwards raise ValueError naming a changed setting."""
         meta = json.loads(json.dumps(meta, sort_keys=True))  # the JSON view of it
         path = self.root / META_FILE
         if path.exists():
             before = json.loads(path.read_text())
-            if before != meta:
-                changed = _first_difference(before, meta)
+            if _without(before, unused) != _without(meta, unused):
+                changed = _first_difference(_without(before, unused), _without(meta, unused))
                 raise ValueError(f"{self.root} holds trials of other settings ({changed}); "
                                  "resume with the same settings or use a new directory")
             return

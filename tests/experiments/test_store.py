@@ -1,10 +1,12 @@
 """TrialStore: resume after a kill, atomic files, dedupe, schema errors, older files."""
 
+import json
 import os
 import signal
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
@@ -21,6 +23,8 @@ from experiments.runner.store import (
     TrialStore,
     validate_rows,
 )
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def trial(i, **changes):
@@ -260,6 +264,37 @@ def test_meta_guards_resume_with_changed_settings(tmp_path):
     with pytest.raises(ValueError, match=r"planner\.eps: 2\.0 -> 3\.0"):
         TrialStore(tmp_path, meta=changed)
     assert TrialStore(tmp_path).done_indices() == {0}  # without meta: no check
+
+
+def test_a_setting_the_trials_do_not_use_does_not_block_a_resume(tmp_path):
+    meta = {"seed": 0, "planner": {"name": "chs", "config": {"beta": 1.0, "alpha": 10.0}}}
+    TrialStore(tmp_path, meta=meta).append([trial(0)])
+    now = {"seed": 0, "planner": {"name": "chs", "config": {"beta": 3.0, "alpha": 10.0}}}
+    with pytest.raises(ValueError, match=r"planner\.config\.beta: 1\.0 -> 3\.0"):
+        TrialStore(tmp_path, meta=now)
+    unused = ["planner.config.beta", "not.in.the.meta"]
+    assert TrialStore(tmp_path, meta=now, unused=unused).done_indices() == {0}
+    other = {"seed": 0, "planner": {"name": "chs", "config": {"beta": 3.0, "alpha": 5.0}}}
+    with pytest.raises(ValueError, match=r"planner\.config\.alpha: 10\.0 -> 5\.0"):
+        TrialStore(tmp_path, meta=other, unused=unused)
+    assert json.loads((tmp_path / "store_meta.json").read_text()) == meta  # kept as recorded
+
+
+def test_the_committed_predictor_free_chs_job_resumes_under_todays_settings(tmp_path):
+    """Its β (1, CHS's default then) is not read without a predictor; the default is 3 now."""
+    import shutil
+
+    from hydra import compose, initialize_config_dir
+
+    from experiments.runner import config as C
+
+    job = tmp_path / "pipes-chs"
+    shutil.copytree(ROOT / "results/tables/table1_sweep/pipes-chs", job)
+    with initialize_config_dir(config_dir=str(C.CONFIG_DIR), version_base=None):
+        cfg = compose("config", overrides=["experiment=table1", "domain=pipes", "planner=chs"])
+    spec = C.to_spec(cfg, output_dir=str(job))
+    store = TrialStore(job, meta=C.resume_key(spec), unused=C.unused_settings("chs", "none"))
+    assert len(store.done_indices()) == 200
 
 
 OLD_SCHEMA = pa.schema([f for f in SCHEMA if f.name not in ADDED_COLUMNS])

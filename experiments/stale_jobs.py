@@ -7,9 +7,9 @@ included (`checkpoint.weights_digest` of the one shipped now).
 
 Prints one line per job, `current` or `stale` with every setting that changed (recorded ->
 now; settings the job does not use, `config.unused_settings` such as β for CHS or CMAX
-without a predictor, are left out), and exits 1 if any job is stale or holds no settings. `--specs` prints only the stale
-jobs as the device driver's sweep specs (`DOMAIN/PLANNER[@PREDICTOR:predictor=PREDICTOR]`),
-to run them again. A job run on purpose with other settings (a β sweep, a bound) is stale by
+without a predictor, are left out), and exits 1 if any job is stale or holds no settings.
+`--specs` prints only the stale jobs as the device driver's sweep specs
+(`DOMAIN/PLANNER[@PREDICTOR:predictor=PREDICTOR]`), to run them again. A job run on purpose with other settings (a β sweep, a bound) is stale by
 this measure: the tool compares with the preset, not with the job's own command line.
 """
 
@@ -24,17 +24,7 @@ from hydra import compose, initialize_config_dir
 
 from experiments.report.settings import read_meta
 from experiments.runner.config import CONFIG_DIR, resume_key, to_spec, unused_settings
-
-
-def differences(before, after, prefix: str = "") -> list[str]:
-    """Every leaf path where two JSON trees differ, as 'path: before -> after'."""
-    if isinstance(before, dict) and isinstance(after, dict):
-        out = []
-        for key in sorted(set(before) | set(after), key=str):
-            path = f"{prefix}.{key}" if prefix else str(key)
-            out += differences(before.get(key, "<absent>"), after.get(key, "<absent>"), path)
-        return out
-    return [] if before == after else [f"{prefix}: {before!r} -> {after!r}"]
+from experiments.runner.store import setting_changes
 
 
 def current_key(domain: str, planner: str, predictor: str, experiment: str) -> dict:
@@ -56,9 +46,8 @@ def check(job: Path, experiment: str) -> list[str] | None:
              meta.get("predictor", {}).get("name"))
     if not all(isinstance(n, str) for n in names):
         return [f"store_meta.json of an older layout (domain {names[0]!r}): run the job again"]
-    skip = unused_settings(names[1], names[2])
-    return [d for d in differences(meta, current_key(*names, experiment))
-            if d.partition(":")[0] not in skip]
+    return setting_changes(meta, current_key(*names, experiment),
+                           unused_settings(names[1], names[2]))
 
 
 def spec_of(job: Path) -> str:

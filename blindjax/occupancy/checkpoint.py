@@ -86,6 +86,11 @@ def weights_digest(path) -> str:
     return digest.hexdigest()
 
 
+def checkpoint_path(kind: str, domain: str, checkpoint=None) -> Path:
+    """A predictor's checkpoint directory: `checkpoint` (its config's), else the shipped one."""
+    return Path(checkpoint) if checkpoint is not None else shipped_path(kind, domain)
+
+
 def config_to_json(kind: str, config) -> dict:
     return dataclasses.asdict(config)
 

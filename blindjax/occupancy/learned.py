@@ -91,9 +91,7 @@ class LearnedPredictor:
     def __init__(self, domain: str, config):
         self.config = config
         self.shape = tuple(get_domain(domain).cabinet.unknown_shape)
-        path = config.checkpoint
-        if path is None:
-            path = ckpt.shipped_path(self.name, domain)
+        path = ckpt.checkpoint_path(self.name, domain, config.checkpoint)
         self.model, self.meta = ckpt.load_model(path, self.name, domain, self.shape)
         graphdef, self._state = nnx.split(self.model)
         level = config.autotune_level

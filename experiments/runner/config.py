@@ -465,8 +465,8 @@ def resume_key(spec: RunSpec) -> dict[str, Any]:
     for name in ("output_dir", "n_scenes", "batch_size", "devices"):
         del key[name]
     if spec.predictor.name in KINDS:  # the weights too: a shipped checkpoint can be replaced
-        path = getattr(spec.predictor.config, "checkpoint", None) or ckpt.shipped_path(
-            spec.predictor.name, spec.domain)
+        path = ckpt.checkpoint_path(spec.predictor.name, spec.domain,
+                                    spec.predictor.config.checkpoint)
         key["predictor"]["weights_sha256"] = ckpt.weights_digest(path)
     return key
 

@@ -228,15 +228,20 @@ def _without(tree: dict, paths: tuple[str, ...]) -> dict:
     return tree
 
 
-def _first_difference(before: Any, after: Any, key: str = "") -> str:
+def setting_changes(before: Any, after: Any, unused: Iterable[str] = (),
+                    prefix: str = "") -> list[str]:
+    """Every leaf path where two JSON trees of settings differ, as 'path: before -> after'
+    ('<absent>' where one lacks it), leaving out the dotted paths `unused`."""
+    if not prefix and unused:
+        before, after = _without(before, tuple(unused)), _without(after, tuple(unused))
     if isinstance(before, dict) and isinstance(after, dict):
-        for k in sorted(set(before) | set(after)):
-            sub = f"{key}.{k}" if key else k
-            if k not in before or k not in after or before[k] != after[k]:
-                if k in before and k in after:
-                    return _first_difference(before[k], after[k], sub)
-                return f"{sub}: {before.get(k, '<absent>')!r} -> {after.get(k, '<absent>')!r}"
-    return f"{key}: {before!r} -> {after!r}"
+        out = []
+        for key in sorted(set(before) | set(after), key=str):
+            path = f"{prefix}.{key}" if prefix else str(key)
+            out += setting_changes(before.get(key, "<absent>"), after.get(key, "<absent>"),
+                                   prefix=path)
+        return out
+    return [] if before == after else [f"{prefix}: {before!r} -> {after!r}"]
 
 
 class TrialStore:
@@ -259,8 +264,9 @@ class TrialStore:
         path = self.root / META_FILE
         if path.exists():
             before = json.loads(path.read_text())
-            if _without(before, unused) != _without(meta, unused):
-                changed = _first_difference(_without(before, unused), _without(meta, unused))
+            changes = setting_changes(before, meta, unused)
+            if changes:
+                changed = changes[0]
                 raise ValueError(f"{self.root} holds trials of other settings ({changed}); "
                                  "resume with the same settings or use a new directory")
             return

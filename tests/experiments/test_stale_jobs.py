@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from experiments import stale_jobs as S
-from experiments.runner.store import META_FILE
+from experiments.runner.store import META_FILE, setting_changes
 
 SWEEP = Path(__file__).resolve().parents[2] / "results" / "tables" / "table1_sweep"
 
@@ -19,10 +19,10 @@ def _job(tmp_path, name, meta):
     return job
 
 
-def test_differences_lists_every_changed_leaf():
+def test_setting_changes_lists_every_changed_leaf():
     before = {"a": 1, "b": {"c": 2, "d": [1, 2]}, "gone": 0}
     after = {"a": 1, "b": {"c": 3, "d": [1, 2]}, "new": "x"}
-    assert S.differences(before, after) == ["b.c: 2 -> 3", "gone: 0 -> '<absent>'",
+    assert setting_changes(before, after) == ["b.c: 2 -> 3", "gone: 0 -> '<absent>'",
                                             "new: '<absent>' -> 'x'"]
 
 
